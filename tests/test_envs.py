@@ -146,18 +146,20 @@ def _world_corners(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.
 
 
 @pytest.mark.parametrize("task", sorted(TASKS))
-def test_workspace_box_keeps_table_top_and_objects_and_cuts_floor_wall_and_base(task):
+def test_workspace_box_keeps_objects_and_cuts_table_top_floor_wall_and_base(task):
     low, high = np.array(WORKSPACE_BOUNDS)
     env = FrankaRGBDEnv(task=task, level=2, split="ood", image_size=16, render_images=False)
     model, data = env.model, env.data
-    items = [g for g in range(model.ngeom) if model.geom(g).name.startswith(tuple(env.colored))]
-    assert items
+    items = {name: [g for g in range(model.ngeom) if model.geom(g).name.startswith(name)] for name in env.colored}
+    assert items and all(items.values())
     for seed in range(3):
         observation, _ = env.reset(seed=seed)
-        corners = np.concatenate([_world_corners(model, data, g) for g in items])
-        assert (corners >= low).all() and (corners <= high).all(), (seed, corners.min(0), corners.max(0))
+        for name, geoms in items.items():  # every item stays in the box in x and y, and stands 2 cm into it
+            corners = np.concatenate([_world_corners(model, data, g) for g in geoms])
+            assert (corners[:, :2] >= low[:2]).all() and (corners[:, :2] <= high[:2]).all(), (seed, name, corners)
+            assert corners[:, 2].max() >= low[2] + 0.02 and (corners[:, 2] <= high[2]).all(), (seed, name, corners)
     assert not observation["pixels"]["front"].any() and env.camera._renderer is None  # nothing was rendered
-    assert low[2] < 0.0 < high[2]  # the table top (z = 0) stays in the cloud
+    assert 0.0 < low[2] < 0.02 < high[2]  # the table top (z = 0) is cropped away, as in DP3
     assert model.geom("floor").pos[2] < low[2] and model.geom("wall").pos[0] < low[0]
     base = [g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(franka_model.BASE_BODY).id]
     assert (np.concatenate([_world_corners(model, data, g) for g in base])[:, 0] < low[0]).all()

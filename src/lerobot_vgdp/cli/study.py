@@ -1,4 +1,14 @@
-"""Robustness study on the simulated Franka suite: every policy × task × level × split through ``lerobot-eval``.
+"""Robustness study on the simulated Franka suite (paper §IV): train, evaluate and report, resumably.
+
+    vgdp-study --preset cpu [--output-dir results/cpu] [--work-dir outputs/study/cpu] [--threads 2]
+
+runs a whole preset (``configs/study/<name>.json`` or a path, see :mod:`lerobot_vgdp.study.preset`): the IID
+demonstrations of each task × level, one ``lerobot-train`` per policy variant on them, ``lerobot-eval`` of each
+checkpoint on the level's IID and OOD scenes and the modality-reliance diagnostic, then the report. Small results go
+to ``--output-dir`` (default ``results/<preset>``, meant to be committed), datasets and checkpoints to
+``--work-dir``. Rerunning the command resumes: see :mod:`lerobot_vgdp.study.protocol`.
+
+Given checkpoints instead of a preset, it only evaluates:
 
     vgdp-study --policy vgdp=outputs/vgdp/checkpoints/last/pretrained_model --policy dp=outputs/dp/... \
         [--tasks close_box stack_cube] [--levels 0 1 2] [--splits iid ood] [--episodes 50] [--image-size 128] \
@@ -18,6 +28,9 @@ from pathlib import Path
 
 from lerobot_vgdp.envs.configs import TASK_NAMES
 from lerobot_vgdp.study.report import SPLITS, CellResult, build_report, load_results, report_markdown, write_report
+from lerobot_vgdp.study.preset import PresetError, load_preset
+from lerobot_vgdp.study.processes import StudyStepError
+from lerobot_vgdp.study.protocol import Protocol
 from lerobot_vgdp.study.runner import LEVELS, StudyCellError, StudyConfig, run_study
 
 
@@ -31,6 +44,12 @@ def parse_policy(text: str) -> tuple[str, str]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vgdp-study", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", default=None, metavar="NAME|FILE",
+                        help="run a whole study: configs/study/NAME.json (e.g. smoke, cpu, paper) or a study file")
+    parser.add_argument("--work-dir", type=Path, default=None,
+                        help="with --preset: datasets, checkpoints and logs (default outputs/study/<preset>)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="threads per subprocess (default: the environment's OMP_NUM_THREADS or all cores)")
     parser.add_argument("--policy", action="append", type=parse_policy, default=[], metavar="NAME=CKPT",
                         help="a policy to evaluate: its name in the report = its pretrained_model folder (repeatable)")
     parser.add_argument("--tasks", nargs="+", default=list(TASK_NAMES), metavar="TASK",
@@ -41,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--image-size", type=int, default=128, help="as the policies were trained on")
     parser.add_argument("--episode-length", type=int, default=None, help="steps per episode (default: the task's)")
     parser.add_argument("--device", default="cpu", help="torch device of the policies")
-    parser.add_argument("--output-dir", type=Path, default=Path("outputs/study"))
+    parser.add_argument("--output-dir", type=Path, default=None,
+                        help="results and report (default results/<preset> with --preset, else outputs/study)")
     parser.add_argument("--eval-command", type=shlex.split, default=None,
                         help="command that runs lerobot-eval (default: the lerobot-eval next to this Python)")
     parser.add_argument("--report-only", action="store_true", help="only (re)write the report of --output-dir")
@@ -71,10 +91,36 @@ def _report(output_dir: Path, results: list[CellResult]) -> None:
     print(f"Report written to {md_path} and {json_path}")
 
 
+def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    if args.policy:
+        parser.error("--preset trains its own policies; it takes no --policy (that mode evaluates checkpoints).")
+    if args.threads is not None and args.threads < 1:
+        parser.error(f"--threads must be a positive integer, got {args.threads}.")
+    try:
+        preset = load_preset(args.preset)
+    except PresetError as error:
+        parser.error(str(error))
+    output_dir = args.output_dir or Path("results") / preset.name
+    work_dir = args.work_dir or Path("outputs") / "study" / preset.name
+    protocol = Protocol(preset, output_dir, work_dir, args.threads)
+    try:
+        protocol.run()
+    except StudyStepError as error:
+        raise SystemExit(f"{error}\nRerun the same command to resume: finished stages are kept.") from error
+    except ValueError as error:  # results of another study in --output-dir
+        raise SystemExit(str(error)) from error
+    _report(output_dir, load_results(output_dir / "runs"))
+
+
 def main(argv: list[str] | None = None) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.preset is not None and not args.report_only:
+        _run_preset(parser, args)
+        return
+    if args.output_dir is None:
+        args.output_dir = Path("results") / load_preset(args.preset).name if args.preset else Path("outputs/study")
     if args.report_only:
         if args.policy:
             parser.error("--report-only reads finished cells; it takes no --policy.")

@@ -23,11 +23,13 @@ TABLE_CENTER = (0.55, 0.0)
 WALL_X = -0.6
 FLOOR_Z = -TABLE_THICKNESS
 # Point-cloud crop box [[xmin, ymin, zmin], [xmax, ymax, zmax]] (m, robot base frame), written into the depth
-# feature's info of generated datasets. It keeps the table top (z = 0, so zmin sits 1 cm below it) with every
-# object and fixture, also at the largest OOD table displacement (objects span x 0.25..0.71, |y| < 0.43,
-# z < 0.2), and the hand while it manipulates; it cuts the floor, the wall, the robot base (x < 0.11) and
-# most of the upper arm.
-WORKSPACE_BOUNDS = ((0.15, -0.5, -0.01), (0.85, 0.5, 0.45))
+# feature's info of generated datasets. As in DP3, which crops the table and ground away, zmin sits 1 cm above the
+# table top (z = 0): kept, the table plane took ~90 % of the farthest-point samples (FPS spreads points evenly over
+# space) and left the box a few dozen of 512. Every object and fixture stands higher than that (the lowest, the
+# peg hole, is 4 cm tall) and stays inside also at the largest OOD table displacement (objects span x 0.25..0.71,
+# |y| < 0.43, z < 0.2), as does the hand while it manipulates; the floor, the wall, the robot base (x < 0.11) and
+# most of the upper arm are cut.
+WORKSPACE_BOUNDS = ((0.15, -0.5, 0.01), (0.85, 0.5, 0.45))
 CAMERA_NAME = "front"
 LIGHT_NAME = "key_light"
 SURFACES = ("floor", "wall", "table")

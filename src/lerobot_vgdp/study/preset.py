@@ -1,0 +1,256 @@
+"""Study presets: the paper's §IV protocol as one JSON file (``configs/study/<name>.json``).
+
+A preset names the tasks, levels and splits, how many demonstrations each task × level gets, the policy variants
+(each a ``lerobot-train --config_path`` file from ``configs/`` plus optional extra arguments), the training budget
+shared by every variant (steps, batch size, seed, extra ``lerobot-train`` arguments), the evaluation (episodes per
+split, seed) and the modality-reliance diagnostic. Paths inside a preset are relative to the preset file.
+
+    {"name": "cpu", "tasks": ["close_box"], "levels": [0, 2], "splits": ["iid", "ood"],
+     "demos": {"episodes": 40, "image_size": 64, "seed": 0},
+     "train": {"steps": 1500, "batch_size": 32, "seed": 1000, "save_freq": 250, "log_freq": 25, "args": [...]},
+     "eval": {"episodes": 50, "seed": 1000000},
+     "reliance": {"episodes": 4, "frames": 48, "seed": 100000},
+     "policies": {"vgdp": {"config": "../vgdp_cpu.json"}, "dp": {"config": "../dp_rgb_cpu.json", "args": []}}}
+
+Every key is checked when the preset is loaded; an unknown or missing key is an error naming the key and the file.
+"""
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from lerobot_vgdp.envs.configs import TASK_NAMES
+from lerobot_vgdp.study.report import SPLITS
+
+LEVELS = (0, 1, 2)
+# Presets that ship with the repository: <repo>/configs/study/<name>.json (this file is src/lerobot_vgdp/study/).
+PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "study"
+
+
+class PresetError(ValueError):
+    """A preset file that cannot be run: the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class DemoSpec:
+    """Scripted-expert demonstrations of each task × level (IID split), shared by every policy.
+
+    Args:
+        episodes: Successful episodes per task × level.
+        image_size: RGB-D image side in pixels (also the evaluation's ``--env.image_size``).
+        seed: Seed of the first episode (``vgdp-generate-demos --seed``).
+    """
+
+    episodes: int
+    image_size: int
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """The training budget every policy variant gets (``lerobot-train`` arguments).
+
+    Args:
+        steps: Optimizer steps.
+        batch_size: Batch size.
+        seed: Training seed (``--seed``).
+        save_freq: Checkpoint interval in steps; a killed training resumes from its last checkpoint.
+        log_freq: Log interval in steps (the loss curve's resolution).
+        num_workers: Data-loader workers.
+        args: Extra ``lerobot-train`` arguments applied to every variant (after its config file).
+    """
+
+    steps: int
+    batch_size: int
+    seed: int = 1000
+    save_freq: int = 500
+    log_freq: int = 25
+    num_workers: int = 0
+    args: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """Closed-loop evaluation of each checkpoint on its level's splits (``lerobot-eval``).
+
+    Args:
+        episodes: Episodes per split.
+        seed: Seed of the first episode (``--seed``); disjoint from the demonstrations' seeds.
+        episode_length: Steps per episode; None = each task's own length.
+    """
+
+    episodes: int
+    seed: int = 1_000_000
+    episode_length: int | None = None
+
+
+@dataclass(frozen=True)
+class RelianceSpec:
+    """The modality-reliance diagnostic on held-out expert episodes (``vgdp-reliance``).
+
+    Args:
+        episodes: Held-out IID episodes recorded per task × level (never trained on).
+        frames: Frames sampled evenly from them.
+        seed: Seed of the first held-out episode; disjoint from the demonstrations' seeds.
+    """
+
+    episodes: int = 4
+    frames: int = 48
+    seed: int = 100_000
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """One policy variant: a ``lerobot-train --config_path`` file plus extra arguments.
+
+    Args:
+        config: Path of the training config (absolute once loaded).
+        args: Extra ``lerobot-train`` arguments of this variant.
+    """
+
+    config: Path
+    args: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class StudyPreset:
+    """A whole study (see the module docstring for the file format).
+
+    Args:
+        name: Preset name; results go to ``results/<name>/`` by default.
+        description: One line for the report.
+        tasks, levels, splits: The grid.
+        demos, train, eval, reliance: The stages' settings.
+        policies: Variant name → its training config; every variant gets the same demos, seed and budget.
+        device: Torch device of training and evaluation.
+    """
+
+    name: str
+    tasks: tuple[str, ...]
+    levels: tuple[int, ...]
+    splits: tuple[str, ...]
+    demos: DemoSpec
+    train: TrainSpec
+    eval: EvalSpec
+    policies: dict[str, PolicySpec]
+    reliance: RelianceSpec = field(default_factory=RelianceSpec)
+    description: str = ""
+    device: str = "cpu"
+
+    def to_json(self) -> dict[str, Any]:
+        """The resolved preset (paths as strings), recorded with the results to detect a changed preset."""
+        content = asdict(self)
+        content["policies"] = {
+            name: {"config": spec.config.name, "args": list(spec.args)} for name, spec in self.policies.items()
+        }
+        return json.loads(json.dumps(content, default=str))
+
+
+def preset_path(name_or_path: str | Path) -> Path:
+    """A preset file: an existing path, or ``configs/study/<name>.json`` of the repository."""
+    path = Path(name_or_path)
+    if path.suffix == ".json" or path.exists():
+        if not path.is_file():
+            raise PresetError(f"Study file {path} does not exist.")
+        return path.resolve()
+    candidate = PRESET_DIR / f"{name_or_path}.json"
+    if not candidate.is_file():
+        known = sorted(p.stem for p in PRESET_DIR.glob("*.json")) if PRESET_DIR.is_dir() else []
+        raise PresetError(
+            f"Unknown preset {str(name_or_path)!r}: no {candidate}. Known presets: {known or 'none found'}; "
+            "or pass the path of a study JSON file."
+        )
+    return candidate
+
+
+def load_preset(name_or_path: str | Path) -> StudyPreset:
+    """Reads and checks a preset file (see the module docstring)."""
+    path = preset_path(name_or_path)
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise PresetError(f"Study file {path} is not valid JSON: {error}") from error
+    where = f"study file {path}"
+    _check_keys(raw, StudyPreset, where)
+    policies = raw.get("policies") or {}
+    if not isinstance(policies, dict) or not policies:
+        raise PresetError(f"{where}: 'policies' must map at least one variant name to {{'config': ...}}.")
+    preset = StudyPreset(
+        name=_typed(raw, "name", str, where),
+        description=raw.get("description", ""),
+        tasks=_choices(raw, "tasks", TASK_NAMES, where),
+        levels=_choices(raw, "levels", LEVELS, where),
+        splits=_choices(raw, "splits", SPLITS, where),
+        demos=_section(raw, "demos", DemoSpec, where),
+        train=_section(raw, "train", TrainSpec, where),
+        eval=_section(raw, "eval", EvalSpec, where),
+        reliance=_section(raw, "reliance", RelianceSpec, where) if "reliance" in raw else RelianceSpec(),
+        policies={name: _policy(name, spec, path.parent, where) for name, spec in policies.items()},
+        device=raw.get("device", "cpu"),
+    )
+    return preset
+
+
+def _check_keys(raw: Any, cls: type, where: str) -> None:
+    if not isinstance(raw, dict):
+        raise PresetError(f"{where}: expected a JSON object for {cls.__name__}, got {type(raw).__name__}.")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(raw) - known)
+    if unknown:
+        raise PresetError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(known)}.")
+
+
+def _typed(raw: dict, key: str, kind: type, where: str) -> Any:
+    if key not in raw:
+        raise PresetError(f"{where}: missing key {key!r}.")
+    value = raw[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is int:
+        raise PresetError(f"{where}: {key!r} must be a {kind.__name__}, got {value!r}.")
+    return value
+
+
+def _choices(raw: dict, key: str, choices: tuple, where: str) -> tuple:
+    values = _typed(raw, key, list, where)
+    bad = [v for v in values if v not in choices]
+    if not values or bad or len(set(values)) != len(values):
+        raise PresetError(f"{where}: {key!r} must list distinct values of {list(choices)}, got {values!r}.")
+    return tuple(values)
+
+
+def _section(raw: dict, key: str, cls: type, where: str) -> Any:
+    section = raw.get(key)
+    if section is None:
+        raise PresetError(f"{where}: missing section {key!r}.")
+    where = f"{where}, section {key!r}"
+    _check_keys(section, cls, where)
+    values = {}
+    for spec in fields(cls):
+        if spec.name not in section:
+            continue
+        value = section[spec.name]
+        if spec.name == "args":
+            if not isinstance(value, list) or not all(isinstance(a, str) and a.startswith("--") for a in value):
+                raise PresetError(f"{where}: 'args' must be a list of '--key=value' strings, got {value!r}.")
+            value = tuple(value)
+        elif value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
+            raise PresetError(f"{where}: {spec.name!r} must be a non-negative integer, got {value!r}.")
+        values[spec.name] = value
+    try:
+        return cls(**values)
+    except TypeError as error:  # a required field is missing
+        raise PresetError(f"{where}: {error}") from error
+
+
+def _policy(name: str, spec: Any, base: Path, where: str) -> PolicySpec:
+    where = f"{where}, policy {name!r}"
+    if not name.replace("_", "").replace("-", "").isalnum():
+        raise PresetError(f"{where}: a variant name may hold letters, digits, '_' and '-' (it names a folder).")
+    _check_keys(spec, PolicySpec, where)
+    config = (base / _typed(spec, "config", str, where)).resolve()
+    if not config.is_file():
+        raise PresetError(f"{where}: training config {config} does not exist.")
+    args = spec.get("args", [])
+    if not isinstance(args, list) or not all(isinstance(a, str) and a.startswith("--") for a in args):
+        raise PresetError(f"{where}: 'args' must be a list of '--key=value' strings, got {args!r}.")
+    return PolicySpec(config=config, args=tuple(args))

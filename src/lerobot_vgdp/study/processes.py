@@ -1,0 +1,51 @@
+"""Subprocesses of the study: LeRobot's and this plugin's CLIs, with thread counts that fit the machine.
+
+Two torch processes that each use every core slow each other down about tenfold (OpenMP threads spin while
+they wait for a descheduled peer), so the study runs one subprocess at a time and gives it ``threads`` OpenMP /
+MKL / OpenBLAS threads; a user who works beside a running study passes ``--threads`` below the core count.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+# Lines of a failed run's log quoted in the error.
+LOG_TAIL_LINES = 25
+
+
+class StudyStepError(RuntimeError):
+    """A subprocess of the study failed; the message quotes the end of its log."""
+
+
+def cli_command(name: str) -> list[str]:
+    """The console script ``name`` of this Python's environment (works without an activated venv)."""
+    sibling = Path(sys.executable).parent / name
+    return [str(sibling)] if sibling.is_file() else [name]
+
+
+def subprocess_environment(threads: int | None) -> dict[str, str]:
+    """This process's environment with ``threads`` threads per library (None: leave the user's settings)."""
+    env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
+    if threads is not None:
+        env.update({name: str(threads) for name in THREAD_VARIABLES})
+    return env
+
+
+def log_tail(log_path: Path) -> str:
+    lines = log_path.read_text(errors="replace").splitlines() if log_path.is_file() else []
+    return "\n".join(lines[-LOG_TAIL_LINES:])
+
+
+def run_logged(command: list[str], log_path: Path, what: str, threads: int | None, append: bool = False) -> None:
+    """Runs ``command`` with its output in ``log_path``; raises :class:`StudyStepError` quoting the log if it fails."""
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    with log_path.open("a" if append else "w") as log:
+        log.write(f"$ {' '.join(command)}\n")
+        log.flush()
+        returncode = subprocess.run(
+            command, stdout=log, stderr=subprocess.STDOUT, env=subprocess_environment(threads)
+        ).returncode
+    if returncode != 0:
+        raise StudyStepError(f"{what} failed (exit status {returncode}); full log: {log_path}\n{log_tail(log_path)}")

@@ -1,0 +1,301 @@
+"""The paper's §IV protocol, resumable: demonstrations → ``lerobot-train`` → ``lerobot-eval`` (IID, OOD) → reliance.
+
+For each task × level the IID demonstrations are generated once and shared by every variant; each variant is
+trained once on them with the preset's seed and step budget, and its checkpoint is evaluated on the level's
+IID and OOD scenes and diagnosed for modality reliance on held-out episodes. Two folders:
+
+- ``work_dir`` (large, machine-local): datasets, checkpoints, videos, logs.
+  ``demos/<task>/level<L>/{train,heldout}``, ``runs/<policy>/<task>/level<L>/{train/,eval/<split>/,*.log,run.json}``.
+- ``output_dir`` (small, committed): ``study.json`` (the preset), and per run
+  ``runs/<policy>/<task>/level<L>/{train.json,<split>/eval_info.json,reliance.json}``, then the report.
+
+Resuming: a stage whose result is in ``output_dir`` is never redone, a killed training restarts from its last
+checkpoint (``--resume=true``), and finished datasets are reused. Every result of a run carries the ``run_id``
+of the training it came from; if a later stage needs a checkpoint that this machine no longer has (a study
+continued elsewhere from ``results/`` alone), the run is retrained and its earlier, unreproducible partial
+results are replaced, so a run never mixes two trainings. Only one subprocess runs at a time.
+"""
+
+import json
+import logging
+import shutil
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lerobot_vgdp.geometry.atomic_io import write_json_atomically
+from lerobot_vgdp.study.preset import StudyPreset
+from lerobot_vgdp.study.processes import StudyStepError, cli_command, run_logged
+from lerobot_vgdp.study.provenance import hardware, project_commit
+from lerobot_vgdp.study.report import EVAL_INFO, cell_dir
+from lerobot_vgdp.study.training_log import START_MARKER, loss_curve
+
+STUDY_FILE = "study.json"
+TRAIN_RESULT = "train.json"
+RELIANCE_RESULT = "reliance.json"
+RUN_RECORD = "run.json"
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One training of the study and everything measured on its checkpoint."""
+
+    policy: str
+    task: str
+    level: int
+
+    def __str__(self) -> str:
+        return f"{self.policy}/{self.task}/L{self.level}"
+
+
+class Protocol:
+    """Runs a :class:`StudyPreset` (see the module docstring).
+
+    Args:
+        preset: The study.
+        output_dir: Results folder (committed).
+        work_dir: Datasets, checkpoints and logs.
+        threads: Threads per subprocess (OpenMP/MKL/OpenBLAS); None keeps the environment's settings.
+    """
+
+    def __init__(self, preset: StudyPreset, output_dir: Path, work_dir: Path, threads: int | None):
+        self.preset = preset
+        self.output_dir = Path(output_dir)
+        self.work_dir = Path(work_dir)
+        self.threads = threads
+
+    # ------------------------------------------------------------------ layout
+    def runs(self) -> list[Run]:
+        p = self.preset
+        return [Run(policy, task, level) for task in p.tasks for level in p.levels for policy in p.policies]
+
+    def result_dir(self, run: Run) -> Path:
+        return self.output_dir / "runs" / run.policy / run.task / f"level{run.level}"
+
+    def run_work_dir(self, run: Run) -> Path:
+        return self.work_dir / "runs" / run.policy / run.task / f"level{run.level}"
+
+    def demos_dir(self, task: str, level: int, kind: str) -> Path:
+        return self.work_dir / "demos" / task / f"level{level}" / kind
+
+    def checkpoint(self, run: Run) -> Path:
+        return self.run_work_dir(run) / "train" / "checkpoints" / "last"
+
+    def expected_results(self, run: Run) -> list[Path]:
+        result = self.result_dir(run)
+        evals = [cell_dir(self.output_dir / "runs", run.policy, run.task, run.level, s) / EVAL_INFO
+                 for s in self.preset.splits]
+        return [result / TRAIN_RESULT, *evals, result / RELIANCE_RESULT]
+
+    # ------------------------------------------------------------------ the whole study
+    def run(self) -> list[Run]:
+        """Runs every stage that has no result yet; returns the runs that did any work."""
+        self._check_study_file()
+        todo = [run for run in self.runs() if not all(path.is_file() for path in self.expected_results(run))]
+        logger.info(f"Study {self.preset.name}: {len(self.runs())} runs, {len(todo)} with stages left.")
+        for index, run in enumerate(todo, start=1):
+            logger.info(f"[{index}/{len(todo)}] {run}")
+            self.complete_run(run)
+        return todo
+
+    def _check_study_file(self) -> None:
+        """Results of another preset (or of a changed one) must not be mixed into this folder."""
+        path = self.output_dir / STUDY_FILE
+        current = self.preset.to_json()
+        if path.is_file():
+            previous = json.loads(path.read_text())
+            if previous != current:
+                changed = sorted(k for k in current.keys() | previous.keys() if current.get(k) != previous.get(k))
+                raise ValueError(
+                    f"{self.output_dir} holds results of a different study (changed: {changed}); use another "
+                    "--output-dir, or delete it to start over."
+                )
+            return
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+        write_json_atomically(path, current)
+
+    def complete_run(self, run: Run) -> None:
+        """Demonstrations, training, evaluations and reliance of one run, skipping what is already there."""
+        train_dataset = self.ensure_demos(run.task, run.level, "train")
+        train_result = self.result_dir(run) / TRAIN_RESULT
+        if self._needs_training(run):
+            self.train(run, train_dataset)
+        if not train_result.is_file():
+            self.publish_training(run, train_dataset)
+        run_id = json.loads(train_result.read_text())["run_id"]
+        for split in self.preset.splits:
+            if not (cell_dir(self.output_dir / "runs", run.policy, run.task, run.level, split) / EVAL_INFO).is_file():
+                self.evaluate(run, split, run_id)
+        if not (self.result_dir(run) / RELIANCE_RESULT).is_file():
+            self.diagnose_reliance(run, self.ensure_demos(run.task, run.level, "heldout"), run_id)
+
+    def _needs_training(self, run: Run) -> bool:
+        """Whether the run must be trained (or resumed) on this machine before its missing stages can run."""
+        record = self._run_record(run)
+        finished = record is not None and self._trained_steps(run) == self.preset.train.steps
+        published = self.result_dir(run) / TRAIN_RESULT
+        if published.is_file():
+            published_id = json.loads(published.read_text())["run_id"]
+            if (finished and record["run_id"] == published_id) or all(p.is_file() for p in self.expected_results(run)):
+                return False
+            logger.warning(f"{run}: the checkpoint of training {published_id} is not on this machine; the run is "
+                           "trained again and its partial results are replaced.")
+            shutil.rmtree(self.result_dir(run))
+        return not finished
+
+    # ------------------------------------------------------------------ demonstrations
+    def ensure_demos(self, task: str, level: int, kind: str) -> Path:
+        """The IID dataset of one task × level (``kind`` "train" or "heldout"), generated if absent."""
+        root = self.demos_dir(task, level, kind)
+        if (root / "meta" / "info.json").is_file():
+            return root
+        episodes = self.preset.demos.episodes if kind == "train" else self.preset.reliance.episodes
+        seed = self.preset.demos.seed if kind == "train" else self.preset.reliance.seed
+        command = [
+            *cli_command("vgdp-generate-demos"), f"--task={task}", f"--level={level}", "--split=iid",
+            f"--episodes={episodes}", f"--root={root}", f"--image-size={self.preset.demos.image_size}",
+            f"--seed={seed}", f"--repo-id={self.repo_id(task, level, kind)}",
+        ]
+        logger.info(f"vgdp-generate-demos {task} L{level} ({kind}, {episodes} episodes)")
+        run_logged(command, root.parent / f"{kind}.log", f"vgdp-generate-demos of {task} L{level} {kind}",
+                   self.threads)
+        return root
+
+    @staticmethod
+    def repo_id(task: str, level: int, kind: str) -> str:
+        return f"local/vgdp_study_{task}_l{level}_{kind}"
+
+    # ------------------------------------------------------------------ training
+    def _run_record(self, run: Run) -> dict[str, Any] | None:
+        path = self.run_work_dir(run) / RUN_RECORD
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def _trained_steps(self, run: Run) -> int:
+        state = self.checkpoint(run) / "training_state" / "training_step.json"
+        return json.loads(state.read_text())["step"] if state.is_file() else 0
+
+    def train_command(self, run: Run, dataset: Path) -> list[str]:
+        p, policy = self.preset, self.preset.policies[run.policy]
+        return [
+            *cli_command("lerobot-train"), f"--config_path={policy.config}",
+            f"--dataset.repo_id={self.repo_id(run.task, run.level, 'train')}", f"--dataset.root={dataset}",
+            f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.train.steps}",
+            f"--batch_size={p.train.batch_size}", f"--seed={p.train.seed}", f"--save_freq={p.train.save_freq}",
+            f"--log_freq={p.train.log_freq}", f"--num_workers={p.train.num_workers}", "--env_eval_freq=0",
+            "--wandb.enable=false", f"--policy.device={p.device}", "--policy.push_to_hub=false",
+            f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
+            *p.train.args, *policy.args,
+        ]
+
+    def train(self, run: Run, dataset: Path) -> None:
+        """Trains (or resumes) one run until its last checkpoint holds the preset's step count."""
+        work = self.run_work_dir(run)
+        record = self._run_record(run)
+        start = self._trained_steps(run)
+        if record is None or start == 0:  # nothing to resume: start clean (a run killed before its first save)
+            shutil.rmtree(work / "train", ignore_errors=True)
+            work.mkdir(parents=True, exist_ok=True)
+            record = {"run_id": uuid.uuid4().hex[:12], "command": self.train_command(run, dataset), "attempts": []}
+            write_json_atomically(work / RUN_RECORD, record)
+        if start >= self.preset.train.steps:
+            return
+        if start == 0:
+            command = record["command"]
+        else:
+            command = [*cli_command("lerobot-train"),
+                       f"--config_path={self.checkpoint(run) / 'pretrained_model' / 'train_config.json'}",
+                       "--resume=true"]
+        log = work / "train.log"
+        with log.open("a") as handle:
+            handle.write(f"{START_MARKER} {start}\n")
+        logger.info(f"lerobot-train {run} from step {start} to {self.preset.train.steps} (log: {log})")
+        began = time.monotonic()
+        try:
+            run_logged(command, log, f"lerobot-train of {run}", self.threads, append=True)
+        finally:
+            record["attempts"].append({"start_step": start, "end_step": self._trained_steps(run),
+                                       "wall_s": round(time.monotonic() - began, 1)})
+            write_json_atomically(work / RUN_RECORD, record)
+        if self._trained_steps(run) != self.preset.train.steps:
+            raise StudyStepError(f"lerobot-train of {run} exited at step {self._trained_steps(run)}, expected "
+                                 f"{self.preset.train.steps}; see {log}")
+        self._prune_checkpoints(run)
+
+    def _prune_checkpoints(self, run: Run) -> None:
+        """Keeps only the final checkpoint (each holds weights, EMA and optimizer state: ~300 MB on CPU configs)."""
+        checkpoints = self.run_work_dir(run) / "train" / "checkpoints"
+        final = self.checkpoint(run).resolve()
+        for folder in checkpoints.iterdir():
+            if folder.is_dir() and not folder.is_symlink() and folder.resolve() != final:
+                shutil.rmtree(folder)
+
+    def publish_training(self, run: Run, dataset: Path) -> None:
+        """Writes ``train.json``: settings, steps, wall time, loss curve, hardware and commit of the training."""
+        record = self._run_record(run)
+        train_config = self.checkpoint(run) / "pretrained_model" / "train_config.json"
+        info = json.loads((dataset / "meta" / "info.json").read_text())
+        result = {
+            "run_id": record["run_id"],
+            "policy": run.policy, "task": run.task, "level": run.level,
+            "policy_config": self.preset.policies[run.policy].config.name,
+            "steps": self._trained_steps(run),
+            "batch_size": self.preset.train.batch_size,
+            "seed": self.preset.train.seed,
+            "wall_s": round(sum(a["wall_s"] for a in record["attempts"]), 1),
+            "attempts": record["attempts"],
+            "dataset": {"episodes": info["total_episodes"], "frames": info["total_frames"],
+                        "image_size": self.preset.demos.image_size, "seed": self.preset.demos.seed},
+            "command": record["command"],
+            "loss_curve": loss_curve(self.run_work_dir(run) / "train.log", self.preset.train.log_freq),
+            "hardware": hardware(self.threads),
+            "commit": project_commit(),
+            "train_config": json.loads(train_config.read_text()),
+        }
+        self.result_dir(run).mkdir(parents=True, exist_ok=True)
+        write_json_atomically(self.result_dir(run) / TRAIN_RESULT, result)
+
+    # ------------------------------------------------------------------ evaluation
+    def eval_command(self, run: Run, split: str, output_dir: Path) -> list[str]:
+        p = self.preset
+        length = [] if p.eval.episode_length is None else [f"--env.episode_length={p.eval.episode_length}"]
+        return [
+            *cli_command("lerobot-eval"), f"--policy.path={self.checkpoint(run) / 'pretrained_model'}",
+            "--env.type=vgdp_franka", f"--env.task={run.task}", f"--env.level={run.level}", f"--env.split={split}",
+            f"--env.image_size={p.demos.image_size}", *length, f"--eval.n_episodes={p.eval.episodes}",
+            "--eval.batch_size=1", f"--policy.device={p.device}", f"--seed={p.eval.seed}", f"--output_dir={output_dir}",
+        ]
+
+    def evaluate(self, run: Run, split: str, run_id: str) -> None:
+        """``lerobot-eval`` of the run's checkpoint on one split; publishes its ``eval_info.json``."""
+        output = self.run_work_dir(run) / "eval" / split
+        shutil.rmtree(output, ignore_errors=True)  # an interrupted evaluation starts over
+        command = self.eval_command(run, split, output)
+        logger.info(f"lerobot-eval {run} {split} ({self.preset.eval.episodes} episodes)")
+        began = time.monotonic()
+        run_logged(command, self.run_work_dir(run) / f"eval_{split}.log", f"lerobot-eval of {run} {split}",
+                   self.threads)
+        info = json.loads((output / EVAL_INFO).read_text())
+        info["overall"].pop("video_paths", None)  # videos stay in the work dir; results hold numbers only
+        info["vgdp_study"] = {"run_id": run_id, "split": split, "seed": self.preset.eval.seed,
+                              "wall_s": round(time.monotonic() - began, 1), "command": command,
+                              "hardware": hardware(self.threads), "commit": project_commit()}
+        final = cell_dir(self.output_dir / "runs", run.policy, run.task, run.level, split)
+        final.mkdir(parents=True, exist_ok=True)
+        write_json_atomically(final / EVAL_INFO, info)
+
+    # ------------------------------------------------------------------ modality reliance
+    def diagnose_reliance(self, run: Run, heldout: Path, run_id: str) -> None:
+        """``vgdp-reliance`` of the run's checkpoint on the held-out episodes; publishes ``reliance.json``."""
+        p = self.preset
+        command = [
+            *cli_command("vgdp-reliance"), f"--checkpoint={self.checkpoint(run) / 'pretrained_model'}",
+            f"--dataset-root={heldout}", f"--repo-id={self.repo_id(run.task, run.level, 'heldout')}",
+            f"--frames={p.reliance.frames}", f"--output={self.result_dir(run) / RELIANCE_RESULT}",
+            f"--run-id={run_id}",
+        ]
+        logger.info(f"vgdp-reliance {run}")
+        run_logged(command, self.run_work_dir(run) / "reliance.log", f"vgdp-reliance of {run}", self.threads)

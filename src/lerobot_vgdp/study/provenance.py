@@ -1,0 +1,64 @@
+"""Where a result came from: the machine and the project commit, recorded next to every measured number."""
+
+import importlib.metadata
+import os
+import platform
+import shutil
+import subprocess
+from pathlib import Path
+
+
+REPOSITORY = Path(__file__).resolve().parents[3]
+
+
+def _package_version() -> str:
+    return f"lerobot_policy_vgdp {importlib.metadata.version('lerobot_policy_vgdp')} (no git checkout)"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _gpu_names() -> list[str]:
+    if shutil.which("nvidia-smi") is None:
+        return []
+    result = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
+                            capture_output=True, text=True, check=False)
+    return [name.strip() for name in result.stdout.splitlines() if name.strip()] if result.returncode == 0 else []
+
+
+def hardware(threads: int | None) -> dict[str, object]:
+    """CPU model, cores, the threads the study gave its subprocesses, and GPUs (by name; none on a CPU box)."""
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "threads": threads,
+        "gpus": _gpu_names(),
+        "platform": platform.platform(),
+    }
+
+
+def hardware_summary(record: dict[str, object]) -> str:
+    """One line, e.g. ``2 cores (Intel Xeon ...), 1 thread, no GPU``."""
+    gpus = ", ".join(record.get("gpus") or []) or "no GPU"
+    threads = record.get("threads")
+    thread_text = f", {threads} thread{'s' if threads != 1 else ''} per process" if threads else ""
+    return f"{record.get('cores')} cores ({record.get('cpu')}){thread_text}, {gpus}"
+
+
+def project_commit() -> str:
+    """``git describe``-style commit of the checkout this package runs from (``+dirty`` with local changes)."""
+    if not (REPOSITORY / ".git").exists() or shutil.which("git") is None:
+        return _package_version()
+    head = subprocess.run(["git", "-C", str(REPOSITORY), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode != 0:
+        return _package_version()
+    dirty = subprocess.run(["git", "-C", str(REPOSITORY), "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True).stdout.strip()
+    return head.stdout.strip() + ("+dirty" if dirty else "")
