@@ -2,7 +2,7 @@
 
 Two torch processes that each use every core slow each other down about tenfold (OpenMP threads spin while
 they wait for a descheduled peer), so the study runs one subprocess at a time and gives it ``threads`` OpenMP /
-MKL / OpenBLAS threads; a user who works beside a running study passes ``--threads`` below the core count.
+MKL / OpenBLAS / llvmpipe threads; a user who works beside a running study passes ``--threads`` below the core count.
 """
 
 import os
@@ -10,7 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+# LP_NUM_THREADS: Mesa llvmpipe, the CPU renderer behind headless MuJoCo (EGL).
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "LP_NUM_THREADS")
 # Lines of a failed run's log quoted in the error.
 LOG_TAIL_LINES = 25
 
