@@ -88,10 +88,8 @@ class VGDPPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Training loss on a dataset batch of (B, n_obs_steps, ...) observations and (B, horizon, A) actions."""
         self._check_training_batch(batch)
-        batch = dict(batch)
-        if self.config.uses_rgb:
-            batch[RGB_VALID_KEY] = self._rgb_validity(batch)
-        rgb_absent, geometry_absent = self._absent_branches(batch)
+        batch = self.with_validity(batch)
+        rgb_absent, geometry_absent = self.absent_branches(batch)
         dropped_rgb = dropped_geometry = torch.zeros_like(rgb_absent)
         if self.config.encoder == "vgdp" and self.config.modality_dropout and self.training:
             dropped_rgb, dropped_geometry = sample_modality_dropout(
@@ -179,10 +177,7 @@ class VGDPPolicy(PreTrainedPolicy):
         """The next `n_action_steps` actions (B, n_action_steps, A) from a batch of observation windows."""
         if batch[OBS_STATE].ndim == 2:
             return self._predict_chunk_from_frame(batch, noise)
-        batch = dict(batch)
-        if self.config.uses_rgb:
-            batch[RGB_VALID_KEY] = self._rgb_validity(batch)
-        return self._predict_chunk(batch, noise)
+        return self._predict_chunk(self.with_validity(batch), noise)
 
     def _predict_chunk_from_frame(self, batch: dict[str, Tensor], noise: Tensor | None) -> Tensor:
         """A single frame (B, ...) repeated over the observation window, as the queues do on the first step."""
@@ -192,7 +187,7 @@ class VGDPPolicy(PreTrainedPolicy):
         return self._predict_chunk(window, noise)
 
     def _predict_chunk(self, window: dict[str, Tensor], noise: Tensor | None) -> Tensor:
-        rgb_absent, geometry_absent = self._absent_branches(window)
+        rgb_absent, geometry_absent = self.absent_branches(window)
         model = self.inference_model
         cond = model.observation_encoder(window, rgb_absent, geometry_absent)
         chunk = model.head.sample(cond, noise)
@@ -200,6 +195,13 @@ class VGDPPolicy(PreTrainedPolicy):
         return chunk[:, start : start + self.config.n_action_steps]
 
     # ------------------------------------------------------------------ modality availability
+    def with_validity(self, window: dict[str, Tensor]) -> dict[str, Tensor]:
+        """A copy of a (B, T, ...) window with the per-frame RGB validity the branch decisions read."""
+        window = dict(window)
+        if self.config.uses_rgb:
+            window[RGB_VALID_KEY] = self._rgb_validity(window)
+        return window
+
     def _rgb_validity(self, batch: dict[str, Tensor]) -> Tensor:
         """Per frame: the image is finite and not constant (a dropped camera delivers a blank frame)."""
         images = batch[self.config.rgb_key].flatten(start_dim=-3)
@@ -222,7 +224,7 @@ class VGDPPolicy(PreTrainedPolicy):
             batch[POINTCLOUD_VALID_KEY] = torch.zeros(batch_size, dtype=torch.bool, device=device)
         return batch
 
-    def _absent_branches(self, window: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+    def absent_branches(self, window: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """(rgb_absent, geometry_absent), (B,) bool: a branch is absent when any frame of its window is invalid."""
         batch_size = window[OBS_STATE].shape[0]
         device = window[OBS_STATE].device

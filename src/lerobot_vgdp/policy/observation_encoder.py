@@ -66,16 +66,33 @@ class ObservationEncoder(nn.Module):
 
     def forward(self, batch: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
         """batch holds (B, T, ...) windows; *_absent (B,) bool mark branches dropped or missing → (B, T·D)."""
-        features = [self.state_encoder(batch[OBS_STATE])]
+        return self.fuse(self.encode_branches(batch), rgb_absent, geometry_absent)
+
+    def encode_branches(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """The per-branch features before fusion, (B, T, D) each: "state", and "rgb" and/or "geometry".
+
+        "rgb" is the ResNet feature (of the RGB-D image for encoder="rgbd"), "geometry" the DP3 feature; with early
+        fusion, "geometry" is the point cloud itself (B, T, N, C), since the point encoder runs after fusion.
+        """
+        branches = {"state": self.state_encoder(batch[OBS_STATE])}
+        if self.config.uses_rgb:
+            branches["rgb"] = self._encode_images(batch)
+        if self.config.uses_pointcloud:
+            points = batch[POINTCLOUD_KEY]
+            branches["geometry"] = points if self.early_fusion else self._encode_points(points)
+        return branches
+
+    def fuse(self, branches: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
+        """Branch features of :meth:`encode_branches` → the flattened condition (B, T·feature_dim)."""
+        features = [branches["state"]]
         if self.config.encoder == "pointcloud":
-            features.append(self._encode_points(batch[POINTCLOUD_KEY]))
+            features.append(branches["geometry"])
         elif self.config.encoder in ("rgb", "rgbd"):
-            features.append(self._encode_images(batch))
+            features.append(branches["rgb"])
         elif self.early_fusion:
-            features.append(self.fusion(self._encode_images(batch), batch[POINTCLOUD_KEY], rgb_absent))
+            features.append(self.fusion(branches["rgb"], branches["geometry"], rgb_absent))
         else:
-            rgb, points = self._encode_images(batch), self._encode_points(batch[POINTCLOUD_KEY])
-            features.append(self.fusion(rgb, points, rgb_absent, geometry_absent))
+            features.append(self.fusion(branches["rgb"], branches["geometry"], rgb_absent, geometry_absent))
         return torch.cat(features, dim=-1).flatten(start_dim=1)
 
     def _encode_images(self, batch: dict[str, Tensor]) -> Tensor:

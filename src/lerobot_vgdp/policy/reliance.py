@@ -1,0 +1,96 @@
+"""Modality reliance: how much a checkpoint's actions change when one input branch is taken away.
+
+For a batch of observation windows, the action chunk is sampled once with every branch present and once with
+one branch removed, from the *same* diffusion noise, so the difference is the branch's effect and not sampling
+spread. A branch is removed the way the policy was trained to live without it:
+
+- a branch that modality dropout removed in training (VGDP's RGB and geometry branches with
+  ``modality_dropout=True``) is replaced by its learned "absent" token — the path a dropped camera takes;
+- any other branch (the state, a single-modality baseline's only camera branch, both branches of VGDP trained
+  without dropout) is replaced by its mean feature over the batch, which keeps the input in the range the
+  network saw while erasing what distinguishes one frame from another.
+
+Reliance of a branch = mean over frames of the RMS difference between the two chunks, in the normalized action
+space (``MIN_MAX`` → [-1, 1], so joints and gripper weigh alike). For scale, ``noise`` is the same distance between
+two chunks sampled from different noise with every branch present: a branch whose reliance is far below it barely
+steers the policy. A branch a variant does not have is ``None``.
+"""
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
+
+BRANCHES = ("rgb", "geometry", "state")
+
+
+@dataclass(frozen=True)
+class Reliance:
+    """Reliance of one checkpoint on a batch of windows (see the module docstring).
+
+    Args:
+        rgb, geometry, state: Mean RMS change of the normalized action chunk when the branch is removed.
+        noise: Mean RMS change between two noise draws, every branch present.
+        removal: How each present branch was removed: "absent_token" or "mean_feature".
+        frames: Number of observation windows measured.
+    """
+
+    rgb: float | None
+    geometry: float | None
+    state: float
+    noise: float
+    removal: dict[str, str]
+    frames: int
+
+
+def removal_method(policy: VGDPPolicy, branch: str) -> str:
+    """"absent_token" where modality dropout trained that path, else "mean_feature"."""
+    config = policy.config
+    dropout_trained = config.encoder == "vgdp" and config.modality_dropout and config.modality_dropout_p > 0
+    trained_absent = {"rgb": dropout_trained, "geometry": dropout_trained and config.fusion != "early"}
+    return "absent_token" if trained_absent.get(branch, False) else "mean_feature"
+
+
+def _chunk_distance(first: Tensor, second: Tensor) -> float:
+    """Mean over the batch of the RMS difference of two (B, horizon, A) chunks."""
+    return (first - second).pow(2).flatten(start_dim=1).mean(dim=1).sqrt().mean().item()
+
+
+@torch.no_grad()
+def measure_reliance(policy: VGDPPolicy, window: dict[str, Tensor], seed: int = 0) -> Reliance:
+    """Reliance of ``policy`` (in eval mode) on ``window``: preprocessed (B, n_obs_steps, ...) observations."""
+    policy.eval()
+    window = policy.with_validity(window)
+    model = policy.inference_model
+    encoder = model.observation_encoder
+    branches = encoder.encode_branches(window)
+    rgb_absent, geometry_absent = policy.absent_branches(window)
+    batch_size = window["observation.state"].shape[0]
+    shape = (batch_size, policy.config.horizon, policy.config.action_feature.shape[0])
+    generator = torch.Generator().manual_seed(seed)
+    noise, other_noise = (torch.randn(shape, generator=generator).to(branches["state"]) for _ in range(2))
+
+    def sample(features: dict[str, Tensor], rgb_off: Tensor, geometry_off: Tensor, draw: Tensor) -> Tensor:
+        return model.head.sample(encoder.fuse(features, rgb_off, geometry_off), draw)
+
+    full = sample(branches, rgb_absent, geometry_absent, noise)
+    changes: dict[str, float | None] = dict.fromkeys(BRANCHES)
+    removal: dict[str, str] = {}
+    for branch in BRANCHES:
+        if branch not in branches or branch == "geometry" and encoder.early_fusion:
+            continue  # early fusion's geometry is the raw cloud itself: there is no feature to remove
+        removal[branch] = removal_method(policy, branch)
+        features, rgb_off, geometry_off = dict(branches), rgb_absent, geometry_absent
+        if removal[branch] == "absent_token":
+            everything = torch.ones_like(rgb_absent)
+            rgb_off, geometry_off = (everything, geometry_absent) if branch == "rgb" else (rgb_absent, everything)
+        else:
+            features[branch] = branches[branch].mean(dim=0, keepdim=True).expand_as(branches[branch])
+        changes[branch] = _chunk_distance(full, sample(features, rgb_off, geometry_off, noise))
+    return Reliance(
+        rgb=changes["rgb"], geometry=changes["geometry"], state=changes["state"],
+        noise=_chunk_distance(full, sample(branches, rgb_absent, geometry_absent, other_noise)),
+        removal=removal, frames=batch_size,
+    )
