@@ -87,7 +87,8 @@ def test_report_tables_gap_and_dispersion_from_eval_info_files(tmp_path):
 
     markdown = report_markdown(report)
     assert "| vgdp | 50.0 | 40.0 | 10.0 | 40.00% | 50.00% | 20.00% | 0.00% |" in markdown
-    assert "| stack_cube | 40.0 | 0.0 | — | 0.0 |" in markdown  # dp's table: L0 IID, L0 OOD, L1 IID, L1 OOD
+    # Table V of stack_cube, dp's row: L0 IID, L0 OOD, L1 IID, L1 OOD with 95 % Wilson intervals over 10 episodes
+    assert "| dp | — | 40 (17–69) | 0 (0–28) | — | 0 (0–28) | — |" in markdown
     assert "dp/stack_cube/L1/iid" in markdown
     assert json.loads(json.dumps(report))["policies"]["vgdp"]["splits"]["iid"]["level_mean"] == {"0": 60.0, "1": 40.0}
 
@@ -218,3 +219,59 @@ def test_study_of_a_tiny_checkpoint_through_real_lerobot_eval(tmp_path):
     stamp = (study / "runs" / "tiny" / "close_box" / "level0" / "iid" / "eval_info.json").stat().st_mtime_ns
     main(argv)  # resumes a finished study: nothing is evaluated again
     assert (study / "runs" / "tiny" / "close_box" / "level0" / "iid" / "eval_info.json").stat().st_mtime_ns == stamp
+
+
+def write_run(runs: Path, policy: str, level: int, policy_config: dict, reliance: dict | None) -> None:
+    folder = runs / policy / "close_box" / f"level{level}"
+    folder.mkdir(parents=True, exist_ok=True)
+    curve = [{"step": step, "loss": 1.0 / step} for step in range(10, 110, 10)]
+    (folder / "train.json").write_text(json.dumps({
+        "run_id": f"{policy}{level}", "steps": 100, "wall_s": 250.0, "loss_curve": curve,
+        "train_config": {"policy": policy_config}, "hardware": {"cores": 2}, "commit": "abc",
+    }))
+    if reliance is not None:
+        (folder / "reliance.json").write_text(json.dumps(reliance))
+
+
+def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tmp_path):
+    from lerobot_vgdp.study import load_runs, write_report
+    from lerobot_vgdp.study.report_markdown import wilson_interval
+
+    runs = tmp_path / "runs"
+    success = {("vgdp", 0): (90, 70), ("vgdp", 2): (80, 60), ("dp", 0): (60, 20), ("dp", 2): (30, 10)}
+    configs = {"vgdp": {"type": "vgdp"}, "dp": {"type": "vgdp", "encoder": "rgb"}}
+    for (policy, level), (iid, ood) in success.items():
+        write_eval_info(runs, policy, "close_box", level, "iid", iid)
+        write_eval_info(runs, policy, "close_box", level, "ood", ood)
+        reliance = {"rgb": 0.2, "geometry": 0.1 if policy == "vgdp" else None, "state": 0.3, "noise": 0.5,
+                    "removal": {"rgb": "absent_token"}}
+        write_run(runs, policy, level, configs[policy], reliance if level == 0 else None)
+
+    records = load_runs(runs)
+    assert [(r.policy, r.level, r.reliance is not None) for r in records] == [
+        ("dp", 0, True), ("dp", 2, False), ("vgdp", 0, True), ("vgdp", 2, False)]
+    report = build_report(load_results(runs), records)
+    assert report["fig1"] == {"level": 2, "points": {"dp": {"mean_success": 20.0, "iid_ood_gap": 20.0},
+                                                      "vgdp": {"mean_success": 70.0, "iid_ood_gap": 20.0}}}
+    assert set(report["reliance"]) == {"dp/close_box/L0", "vgdp/close_box/L0"}
+    assert report["reliance"]["dp/close_box/L0"]["geometry"] is None
+    assert {run["policy"]: run["paper_row"] for run in report["runs"]} == {"dp": "DP (RGB-only)", "vgdp": "VGDP"}
+    assert report["runs"][0]["s_per_step"] == 2.5 and report["runs"][0]["final_loss"] == 0.01
+
+    written = write_report(tmp_path, report, records)
+    assert sorted(p.name for p in written if p.suffix == ".png") == [
+        "fig1_success_vs_gap.png", "reliance.png", "success.png", "training_loss.png"]
+    markdown = (tmp_path / "report.md").read_text()
+    low, high = wilson_interval(90, 10)
+    assert f"| vgdp | VGDP | 90 ({low:.0f}–{high:.0f}) |" in markdown
+    assert "| VGDP | 100 | 97 | 95 | 95 |" in markdown  # the paper's Table V, same rows and levels
+    assert "| DP (RGB-only) | 81 | 52 | 42 | 32 |" in markdown
+    assert "| dp | close_box | L0 | 0.200 | — | 0.300 | 0.500 |" in markdown
+
+
+def test_wilson_interval_matches_known_values():
+    from lerobot_vgdp.study.report_markdown import wilson_interval
+
+    assert wilson_interval(50, 100) == pytest.approx((40.38, 59.62), abs=0.01)
+    assert wilson_interval(0, 50) == pytest.approx((0.0, 7.13), abs=0.01)
+    assert wilson_interval(100, 20)[1] == 100.0

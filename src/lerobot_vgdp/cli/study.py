@@ -27,7 +27,7 @@ import shlex
 from pathlib import Path
 
 from lerobot_vgdp.envs.configs import TASK_NAMES
-from lerobot_vgdp.study.report import SPLITS, CellResult, build_report, load_results, report_markdown, write_report
+from lerobot_vgdp.study.report import SPLITS, build_report, load_results, load_runs, report_markdown, write_report
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyStepError
 from lerobot_vgdp.study.protocol import Protocol
@@ -84,11 +84,13 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> StudyC
         parser.error(str(error))
 
 
-def _report(output_dir: Path, results: list[CellResult]) -> None:
-    report = build_report(results)
-    json_path, md_path = write_report(output_dir, report)
+def _report(output_dir: Path) -> None:
+    """Rebuilds the report of every finished cell under ``output_dir/runs`` and prints it."""
+    runs = load_runs(output_dir / "runs")
+    report = build_report(load_results(output_dir / "runs"), runs)
+    written = write_report(output_dir, report, runs)
     print(report_markdown(report))
-    print(f"Report written to {md_path} and {json_path}")
+    print("Report written: " + ", ".join(str(path) for path in written))
 
 
 def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
@@ -109,11 +111,12 @@ def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         raise SystemExit(f"{error}\nRerun the same command to resume: finished stages are kept.") from error
     except ValueError as error:  # results of another study in --output-dir
         raise SystemExit(str(error)) from error
-    _report(output_dir, load_results(output_dir / "runs"))
+    _report(output_dir)
 
 
 def main(argv: list[str] | None = None) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    # force: importing LeRobot has already configured the root logger, which would drop these INFO lines
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", force=True)
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.preset is not None and not args.report_only:
@@ -124,10 +127,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.report_only:
         if args.policy:
             parser.error("--report-only reads finished cells; it takes no --policy.")
-        results = load_results(args.output_dir / "runs")
-        if not results:
+        if not load_results(args.output_dir / "runs"):
             parser.error(f"--output-dir {args.output_dir} holds no finished cell (runs/*/*/level*/*/eval_info.json).")
-        _report(args.output_dir, results)
+        _report(args.output_dir)
         return
     config = _config(parser, args)
     try:
@@ -136,7 +138,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"{error}\nRerun the same command to resume: finished cells are kept.") from error
     except ValueError as error:  # finished cells of other settings in --output-dir
         raise SystemExit(str(error)) from error
-    _report(config.output_dir, load_results(config.runs_dir))
+    _report(config.output_dir)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Modality reliance: how much a checkpoint's actions change when one input branch is taken away.
 
-For a batch of observation windows, the action chunk is sampled once with every branch present and once with
+For a batch of observation windows, the executed action chunk (the ``n_action_steps`` actions ``select_action``
+runs) is sampled once with every branch present and once with
 one branch removed, from the *same* diffusion noise, so the difference is the branch's effect and not sampling
 spread. A branch is removed the way the policy was trained to live without it:
 
@@ -72,8 +73,12 @@ def measure_reliance(policy: VGDPPolicy, window: dict[str, Tensor], seed: int = 
     generator = torch.Generator().manual_seed(seed)
     noise, other_noise = (torch.randn(shape, generator=generator).to(branches["state"]) for _ in range(2))
 
+    start, length = policy.config.n_obs_steps - 1, policy.config.n_action_steps
+
     def sample(features: dict[str, Tensor], rgb_off: Tensor, geometry_off: Tensor, draw: Tensor) -> Tensor:
-        return model.head.sample(encoder.fuse(features, rgb_off, geometry_off), draw)
+        """The executed part of the chunk, as `select_action` would run it."""
+        chunk = model.head.sample(encoder.fuse(features, rgb_off, geometry_off), draw)
+        return chunk[:, start : start + length]
 
     full = sample(branches, rgb_absent, geometry_absent, noise)
     changes: dict[str, float | None] = dict.fromkeys(BRANCHES)

@@ -9,11 +9,13 @@ JSON. Command line: ``vgdp-study`` (:mod:`lerobot_vgdp.cli.study`).
 from lerobot_vgdp.study.report import (
     CellResult,
     build_report,
+    RunRecord,
     load_results,
+    load_runs,
     relative_dispersion,
-    report_markdown,
     write_report,
 )
+from lerobot_vgdp.study.report_markdown import report_markdown
 from lerobot_vgdp.study.runner import Cell, StudyCellError, StudyConfig, run_study
 
 __all__ = [
@@ -22,7 +24,9 @@ __all__ = [
     "StudyCellError",
     "StudyConfig",
     "build_report",
+    "RunRecord",
     "load_results",
+    "load_runs",
     "relative_dispersion",
     "report_markdown",
     "run_study",

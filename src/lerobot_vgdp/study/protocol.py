@@ -29,12 +29,10 @@ from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.preset import StudyPreset
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit
-from lerobot_vgdp.study.report import EVAL_INFO, cell_dir
+from lerobot_vgdp.study.report import EVAL_INFO, RELIANCE_RESULT, TRAIN_RESULT, cell_dir
 from lerobot_vgdp.study.training_log import START_MARKER, loss_curve
 
 STUDY_FILE = "study.json"
-TRAIN_RESULT = "train.json"
-RELIANCE_RESULT = "reliance.json"
 RUN_RECORD = "run.json"
 
 logger = logging.getLogger(__name__)

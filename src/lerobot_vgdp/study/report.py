@@ -9,6 +9,12 @@ with neither the population nor the sample std, so the choice here is the plain 
 - Cross-task dispersion: each task's success averaged over levels (paper Fig. 3a), then std/mean across tasks.
 - Cross-level dispersion: each level's success averaged over tasks (paper Table III), then std/mean across levels.
 
+Beside the success cells, a study run by a preset leaves per training a ``train.json`` (steps, wall time, loss
+curve, the training config) and a ``reliance.json`` (:mod:`lerobot_vgdp.policy.reliance`); :func:`load_runs` reads
+them, and the report adds the training cost, the final loss and the modality reliance of every checkpoint (key
+``reliance``), the data of paper Fig. 1 (mean success at the highest level against its IID-OOD gap, key ``fig1``)
+and which row of the paper's Table V each policy is (from its training config).
+
 The grid is every task, level and split seen in the study. An aggregate (a mean, a dispersion, the mean IID-OOD
 gap) is given only when all the cells it covers are present, so that a half-finished study never reports numbers
 that silently average different sets of cells; a missing cell shows as ``—`` and is listed under ``missing``.
@@ -22,9 +28,13 @@ from pathlib import Path
 
 from lerobot_vgdp.envs.configs import TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically, write_json_atomically
+from lerobot_vgdp.study.figures import write_plots
+from lerobot_vgdp.study.report_markdown import report_markdown
 
 SPLITS = ("iid", "ood")
 EVAL_INFO = "eval_info.json"
+TRAIN_RESULT = "train.json"
+RELIANCE_RESULT = "reliance.json"
 REPORT_JSON = "report.json"
 REPORT_MD = "report.md"
 
@@ -68,6 +78,81 @@ def load_results(runs_dir: str | Path) -> list[CellResult]:
             split=split_dir.name, pc_success=float(overall["pc_success"]), n_episodes=int(overall["n_episodes"]),
         ))
     return results
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What a preset's study measured on one training besides success (``train.json``, ``reliance.json``).
+
+    Args:
+        policy, task, level: The run.
+        train: Content of ``train.json``, or None when the study did not train it (checkpoints given).
+        reliance: Content of ``reliance.json``, or None before that stage ran.
+    """
+
+    policy: str
+    task: str
+    level: int
+    train: dict | None
+    reliance: dict | None
+
+
+def load_runs(runs_dir: str | Path) -> list[RunRecord]:
+    """Reads the ``<policy>/<task>/level<L>/{train,reliance}.json`` files under ``runs_dir``."""
+    records = []
+    for level_dir in sorted(Path(runs_dir).glob("*/*/level*")):
+        files = {name: level_dir / name for name in (TRAIN_RESULT, RELIANCE_RESULT)}
+        if not any(path.is_file() for path in files.values()):
+            continue
+        content = {name: json.loads(path.read_text()) if path.is_file() else None for name, path in files.items()}
+        records.append(RunRecord(
+            policy=level_dir.parent.parent.name, task=level_dir.parent.name,
+            level=int(level_dir.name.removeprefix("level")),
+            train=content[TRAIN_RESULT], reliance=content[RELIANCE_RESULT],
+        ))
+    return records
+
+
+def paper_row(train_config: dict | None) -> str | None:
+    """The row of the paper's Table V a training config is (None for variants outside that table)."""
+    policy = (train_config or {}).get("policy") or {}
+    encoder = policy.get("encoder", "vgdp")
+    if encoder != "vgdp":
+        return {"rgb": "DP (RGB-only)", "pointcloud": "DP3 (PC-only)"}.get(encoder)
+    if policy.get("fusion", "cross_attention") != "cross_attention":
+        return {"concat": "attention→concat", "early": "attention→early fusion"}.get(policy["fusion"])
+    if not policy.get("modality_dropout", True):
+        return "w/o Dropout"
+    return "VGDP" if policy.get("fusion_residual", True) else "w/o Residual"
+
+
+def _run_summary(record: RunRecord) -> dict:
+    train = record.train or {}
+    curve = train.get("loss_curve") or []
+    steps = train.get("steps")
+    tail = [point["loss"] for point in curve[-max(1, len(curve) // 10):]]  # last tenth: one noisy batch misleads
+    summary = {
+        "policy": record.policy, "task": record.task, "level": record.level,
+        "paper_row": paper_row(train.get("train_config")), "steps": steps, "wall_s": train.get("wall_s"),
+        "s_per_step": train["wall_s"] / steps if steps and train.get("wall_s") else None,
+        "final_loss": statistics.fmean(tail) if tail else None,
+        "hardware": train.get("hardware"), "commit": train.get("commit"), "dataset": train.get("dataset"),
+    }
+    if record.reliance is not None:
+        summary["reliance"] = {key: record.reliance.get(key) for key in ("rgb", "geometry", "state", "noise")}
+        summary["reliance"]["removal"] = record.reliance.get("removal")
+    return summary
+
+
+def _fig1(report: dict) -> dict:
+    """Paper Fig. 1 per policy at the study's highest level: mean of IID and OOD success, and their gap."""
+    level = max(report["levels"])
+    points = {}
+    for policy, entry in report["policies"].items():
+        iid, ood = (entry["splits"][s]["level_mean"][level] for s in SPLITS)
+        if iid is not None and ood is not None:
+            points[policy] = {"mean_success": (iid + ood) / 2, "iid_ood_gap": iid - ood}
+    return {"level": level, "points": points}
 
 
 def relative_dispersion(values: Sequence[float]) -> float | None:
@@ -117,7 +202,7 @@ def _iid_ood_gap(splits: dict[str, dict], tasks: list[str], levels: list[int]) -
     return {"per_cell": gap, "mean": _mean(value for row in gap.values() for value in row.values())}
 
 
-def build_report(results: Sequence[CellResult]) -> dict:
+def build_report(results: Sequence[CellResult], runs: Sequence[RunRecord] = ()) -> dict:
     """The study's tables as one JSON-ready dict (see the module docstring for what each number means).
 
     Levels are int keys here and string keys once dumped to JSON (``report.json``).
@@ -146,80 +231,20 @@ def build_report(results: Sequence[CellResult]) -> dict:
         for p in policies for t in tasks for lv in levels for s in splits if (p, t, lv, s) not in seen
     ]
     report["cells"] = [asdict(r) for r in results]
+    if set(SPLITS) <= set(splits):
+        report["fig1"] = _fig1(report)
+    report["runs"] = [_run_summary(record) for record in runs]
+    report["reliance"] = {
+        f"{run['policy']}/{run['task']}/L{run['level']}": run["reliance"] for run in report["runs"] if "reliance" in run
+    }
     return report
 
 
-def _percent(value: float | None) -> str:
-    return "—" if value is None else f"{value:.1f}"
-
-
-def _dispersion(value: float | None) -> str:
-    return "—" if value is None else f"{100 * value:.2f}%"
-
-
-def _markdown_row(cells: Iterable[str]) -> str:
-    return "| " + " | ".join(cells) + " |"
-
-
-def _policy_table(policy: str, entry: dict, report: dict) -> list[str]:
-    """Success (%) of one policy: a row per task, a column per level × split, then the per-level means."""
-    columns = [(level, split) for level in report["levels"] for split in report["splits"]]
-    splits = entry["splits"]
-    lines = [
-        f"### {policy}",
-        "",
-        _markdown_row(["task", *(f"L{level} {split.upper()}" for level, split in columns)]),
-        _markdown_row(["---"] * (len(columns) + 1)),
-    ]
-    for task in report["tasks"]:
-        lines.append(_markdown_row([task, *(_percent(splits[s]["success"][task][lv]) for lv, s in columns)]))
-    lines.append(_markdown_row(["**mean**", *(_percent(splits[s]["level_mean"][lv]) for lv, s in columns)]))
-    return [*lines, ""]
-
-
-def _summary_table(report: dict) -> list[str]:
-    """One row per policy: mean success, IID-OOD gap and the two dispersions per split (paper Table I)."""
-    splits = report["splits"]
-    has_gap = len(splits) == 2
-    header = [f"success {s.upper()} (%)" for s in splits] + (["IID−OOD gap (pp)"] if has_gap else [])
-    header += [f"cross-task disp. {s.upper()}" for s in splits] + [f"cross-level disp. {s.upper()}" for s in splits]
-    lines = [_markdown_row(["policy", *header]), _markdown_row(["---"] * (len(header) + 1))]
-    for policy, entry in report["policies"].items():
-        per_split = [entry["splits"][s] for s in splits]
-        row = [_percent(summary["mean"]) for summary in per_split]
-        row += [_percent(entry["iid_ood_gap"]["mean"])] if has_gap else []
-        row += [_dispersion(summary["cross_task_dispersion"]) for summary in per_split]
-        row += [_dispersion(summary["cross_level_dispersion"]) for summary in per_split]
-        lines.append(_markdown_row([policy, *row]))
-    return [*lines, ""]
-
-
-def report_markdown(report: dict) -> str:
-    """The report of :func:`build_report` as markdown: a summary table, then a success table per policy."""
-    lines = [
-        "# Robustness study",
-        "",
-        "Success rates in percent. Relative dispersion = std / mean (population std) of the per-task means (each "
-        "averaged over levels) or of the per-level means (each averaged over tasks); lower is more stable.",
-        "",
-        "## Summary",
-        "",
-        *_summary_table(report),
-        "## Success per task and level",
-        "",
-    ]
-    for policy, entry in report["policies"].items():
-        lines += _policy_table(policy, entry, report)
-    if report["missing"]:
-        missing = ", ".join(f"{m['policy']}/{m['task']}/L{m['level']}/{m['split']}" for m in report["missing"])
-        lines += [f"Missing cells (aggregates over them are left out): {missing}", ""]
-    return "\n".join(lines)
-
-
-def write_report(output_dir: str | Path, report: dict) -> tuple[Path, Path]:
-    """Writes ``report.json`` and ``report.md`` into ``output_dir`` atomically; returns their paths."""
+def write_report(output_dir: str | Path, report: dict, runs: Sequence[RunRecord] = ()) -> list[Path]:
+    """Writes ``report.json``, ``report.md`` and the plots into ``output_dir`` atomically; returns their paths."""
     output_dir = Path(output_dir)
     json_path, md_path = output_dir / REPORT_JSON, output_dir / REPORT_MD
     write_json_atomically(json_path, report)
     write_bytes_atomically(md_path, report_markdown(report).encode())
-    return json_path, md_path
+    train_records = {f"{r.policy}/{r.task}/L{r.level}": r.train for r in runs if r.train is not None}
+    return [json_path, md_path, *write_plots(report, train_records, output_dir)]

@@ -1,0 +1,197 @@
+"""The study report as markdown (``report.md`` and the README's results section), from ``build_report``'s dict.
+
+Tables, in the paper's numbering: Table V (success per policy × level × split of each task, with 95 % Wilson
+intervals, and the paper's own numbers for close_box beside it), the summary with the IID−OOD gap and the
+relative dispersions (Table I), success per task (Table II) and per level (Table III), Fig. 1's data, the
+modality reliance of every checkpoint and what each training cost. Nothing here computes a result: every number
+comes from the report dict, which comes from the files the study's tools wrote.
+"""
+
+import math
+from collections.abc import Iterable
+
+# The paper's Table V (close_box, success as fractions): row → {(level, split): success}.
+PAPER_TABLE_V = {
+    "VGDP": (1.00, 0.97, 0.94, 0.95, 0.95, 0.95),
+    "w/o Residual": (0.76, 0.82, 0.52, 0.52, 0.94, 0.86),
+    "w/o Dropout": (0.86, 0.80, 0.70, 0.67, 0.95, 0.93),
+    "attention→concat": (0.80, 0.76, 0.87, 0.86, 0.69, 0.66),
+    "attention→early fusion": (0.00, 0.00, 0.00, 0.00, 0.46, 0.40),
+    "DP (RGB-only)": (0.81, 0.52, 0.40, 0.20, 0.42, 0.32),
+    "DP3 (PC-only)": (0.82, 0.60, 0.73, 0.77, 0.82, 0.38),
+}
+PAPER_COLUMNS = [(level, split) for level in (0, 1, 2) for split in ("iid", "ood")]
+PAPER_TASK = "close_box"
+WILSON_Z = 1.96
+
+
+def _percent(value: float | None) -> str:
+    return "—" if value is None else f"{value:.1f}"
+
+
+def _dispersion(value: float | None) -> str:
+    return "—" if value is None else f"{100 * value:.2f}%"
+
+
+def _number(value: float | None, digits: int = 3) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def _row(cells: Iterable[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    return [_row(header), _row(["---"] * len(header)), *(_row(row) for row in rows), ""]
+
+
+def wilson_interval(pc_success: float, episodes: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate (percent) measured over ``episodes`` episodes."""
+    p, n, z = pc_success / 100, episodes, WILSON_Z
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return 100 * max(0.0, centre - half), 100 * min(1.0, centre + half)
+
+
+def _cells_by_key(report: dict) -> dict[tuple, dict]:
+    return {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
+
+
+def _success_with_interval(cell: dict | None) -> str:
+    if cell is None:
+        return "—"
+    low, high = wilson_interval(cell["pc_success"], cell["n_episodes"])
+    return f"{cell['pc_success']:.0f} ({low:.0f}–{high:.0f})"
+
+
+def _paper_rows(report: dict) -> dict[str, str]:
+    return {run["policy"]: run["paper_row"] for run in report.get("runs", []) if run.get("paper_row")}
+
+
+def table_v(report: dict, task: str) -> list[str]:
+    """Success (%) with 95 % intervals per policy × level × split of one task, and the mean IID−OOD gap."""
+    columns = [(level, split) for level in report["levels"] for split in report["splits"]]
+    cells, rows_of = _cells_by_key(report), _paper_rows(report)
+    rows = []
+    for policy, entry in report["policies"].items():
+        gap = entry.get("iid_ood_gap", {}).get("per_cell", {}).get(task, {})
+        gaps = [value for value in gap.values() if value is not None]
+        rows.append([
+            policy, rows_of.get(policy, "—"),
+            *(_success_with_interval(cells.get((policy, task, level, split))) for level, split in columns),
+            _percent(sum(gaps) / len(gaps)) if gaps and len(gaps) == len(gap) else "—",
+        ])
+    header = ["policy", "paper row", *(f"L{level} {split.upper()}" for level, split in columns), "IID−OOD gap (pp)"]
+    lines = [f"#### {task}: success % (95 % interval), {_episodes_text(report, task)}", "", *_table(header, rows)]
+    if task == PAPER_TASK:
+        lines += _paper_table_v(report, set(rows_of.values()))
+    return lines
+
+
+def _episodes_text(report: dict, task: str) -> str:
+    counts = sorted({c["n_episodes"] for c in report["cells"] if c["task"] == task})
+    return f"{'/'.join(map(str, counts))} episodes per cell"
+
+
+def _paper_table_v(report: dict, rows: set[str]) -> list[str]:
+    """The paper's numbers for the rows and levels this study has, for comparison."""
+    columns = [(level, split) for level in report["levels"] for split in report["splits"]]
+    body = [
+        [name, *(f"{100 * values[PAPER_COLUMNS.index(column)]:.0f}" for column in columns)]
+        for name, values in PAPER_TABLE_V.items() if name in rows
+    ]
+    if not body:
+        return []
+    header = ["paper's Table V", *(f"L{level} {split.upper()}" for level, split in columns)]
+    return ["The paper's Table V (its RoboVerse CloseBox, 100 demos, GPU-scale training) for the same rows:", "",
+            *_table(header, body)]
+
+
+def summary_table(report: dict) -> list[str]:
+    """One row per policy: mean success, IID-OOD gap and the two dispersions per split (paper Table I)."""
+    splits = report["splits"]
+    has_gap = len(splits) == 2
+    header = ["policy", *(f"success {s.upper()} (%)" for s in splits), *(["IID−OOD gap (pp)"] if has_gap else [])]
+    header += [f"cross-task disp. {s.upper()}" for s in splits] + [f"cross-level disp. {s.upper()}" for s in splits]
+    rows = []
+    for policy, entry in report["policies"].items():
+        per_split = [entry["splits"][s] for s in splits]
+        row = [policy, *(_percent(summary["mean"]) for summary in per_split)]
+        row += [_percent(entry["iid_ood_gap"]["mean"])] if has_gap else []
+        row += [_dispersion(summary["cross_task_dispersion"]) for summary in per_split]
+        row += [_dispersion(summary["cross_level_dispersion"]) for summary in per_split]
+        rows.append(row)
+    return _table(header, rows)
+
+
+def per_task_and_level_tables(report: dict) -> list[str]:
+    """Paper Table II (per task, averaged over levels) and Table III (per level, averaged over tasks)."""
+    splits = report["splits"]
+    task_header = ["policy", *(f"{task} {s.upper()}" for task in report["tasks"] for s in splits)]
+    level_header = ["policy", *(f"L{level} {s.upper()}" for level in report["levels"] for s in splits)]
+    task_rows, level_rows = [], []
+    for policy, entry in report["policies"].items():
+        task_rows.append([policy, *(_percent(entry["splits"][s]["task_mean"][task])
+                                    for task in report["tasks"] for s in splits)])
+        level_rows.append([policy, *(_percent(entry["splits"][s]["level_mean"][level])
+                                     for level in report["levels"] for s in splits)])
+    return ["### Per task (Table II: mean over levels)", "", *_table(task_header, task_rows),
+            "### Per level (Table III: mean over tasks)", "", *_table(level_header, level_rows)]
+
+
+def fig1_table(report: dict) -> list[str]:
+    if "fig1" not in report:
+        return []
+    fig1 = report["fig1"]
+    rows = [[policy, _percent(point["mean_success"]), _percent(point["iid_ood_gap"])]
+            for policy, point in fig1["points"].items()]
+    return [f"### Fig. 1: mean success at L{fig1['level']} against its IID−OOD gap", "",
+            *_table(["policy", f"L{fig1['level']} mean of IID and OOD (%)", "IID−OOD gap (pp)"], rows)]
+
+
+def reliance_table(report: dict) -> list[str]:
+    """RMS change of the normalized action chunk when a branch is removed, next to the noise-draw change."""
+    runs = [run for run in report.get("runs", []) if "reliance" in run]
+    if not runs:
+        return []
+    rows = []
+    for run in runs:
+        reliance = run["reliance"]
+        rows.append([run["policy"], run["task"], f"L{run['level']}", _number(reliance["rgb"]),
+                     _number(reliance["geometry"]), _number(reliance["state"]), _number(reliance["noise"]),
+                     ", ".join(f"{k}: {v.replace('_', ' ')}" for k, v in (reliance.get("removal") or {}).items())])
+    header = ["policy", "task", "level", "RGB", "geometry", "state", "noise draw", "removed by"]
+    return ["### Modality reliance", "",
+            "RMS change of the executed action chunk (normalized actions, [-1, 1]) on held-out episodes "
+            "when one branch is removed, from the same diffusion noise; `noise draw` is the change from another "
+            "noise draw with every branch present. A branch far below the noise draw barely steers the policy.", "",
+            *_table(header, rows)]
+
+
+def training_table(report: dict) -> list[str]:
+    runs = [run for run in report.get("runs", []) if run.get("steps")]
+    if not runs:
+        return []
+    rows = [[run["policy"], run["task"], f"L{run['level']}", str(run["steps"]),
+             f"{run['wall_s'] / 3600:.2f}" if run.get("wall_s") else "—", _number(run.get("s_per_step"), 2),
+             _number(run.get("final_loss"))] for run in runs]
+    header = ["policy", "task", "level", "steps", "wall (h)", "s/step", "final loss (last 10 %)"]
+    return ["### Training", "", *_table(header, rows)]
+
+
+def report_markdown(report: dict) -> str:
+    """The report of ``build_report`` as markdown: Table V per task, then the summary and the other tables."""
+    lines = [
+        "# Robustness study", "",
+        "Success rates in percent. Relative dispersion = std / mean (population std) of the per-task means (each "
+        "averaged over levels) or of the per-level means (each averaged over tasks); lower is more stable.", "",
+        "## Success per policy, level and split (Table V)", "",
+    ]
+    for task in report["tasks"]:
+        lines += table_v(report, task)
+    lines += ["## Summary (Table I)", "", *summary_table(report), *per_task_and_level_tables(report),
+              *fig1_table(report), *reliance_table(report), *training_table(report)]
+    if report["missing"]:
+        missing = ", ".join(f"{m['policy']}/{m['task']}/L{m['level']}/{m['split']}" for m in report["missing"])
+        lines += [f"Missing cells (aggregates over them are left out): {missing}", ""]
+    return "\n".join(lines)

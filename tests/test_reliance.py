@@ -1,0 +1,86 @@
+"""Modality reliance on constructed policies whose answer is known: a disconnected branch has zero reliance."""
+
+import pytest
+import torch
+
+from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
+from lerobot_vgdp.policy.reliance import measure_reliance, removal_method
+from policy_helpers import small_config, training_batch
+
+
+def window_of(policy: VGDPPolicy, batch_size: int = 6) -> dict[str, torch.Tensor]:
+    batch = training_batch(policy.config, batch_size=batch_size, seed=1)
+    return {k: v for k, v in batch.items() if k.startswith("observation.")}
+
+
+def disconnect(projection: torch.nn.Linear, *absent: torch.nn.Parameter) -> None:
+    """Makes a branch's contribution constant: its projection into the shared space (and absent token) is zero."""
+    with torch.no_grad():
+        projection.weight.zero_()
+        projection.bias.zero_()
+        for token in absent:
+            token.zero_()
+
+
+def policy_of(seed: int = 0, **overrides) -> VGDPPolicy:
+    torch.manual_seed(seed)
+    return VGDPPolicy(small_config(use_ema=False, num_inference_steps=3, **overrides)).eval()
+
+
+def test_disconnected_geometry_branch_has_zero_geometry_reliance():
+    policy = policy_of()
+    fusion = policy.model.observation_encoder.fusion
+    disconnect(fusion.project_geometry, fusion.absent_geometry)
+    reliance = measure_reliance(policy, window_of(policy))
+    assert reliance.geometry == 0.0
+    assert reliance.rgb > 1e-3 and reliance.state > 1e-3 and reliance.noise > 1e-2
+    assert reliance.removal == {"rgb": "absent_token", "geometry": "absent_token", "state": "mean_feature"}
+
+
+def test_disconnected_rgb_branch_has_zero_rgb_reliance():
+    policy = policy_of()
+    fusion = policy.model.observation_encoder.fusion
+    disconnect(fusion.project_rgb, fusion.absent_rgb)
+    reliance = measure_reliance(policy, window_of(policy))
+    assert reliance.rgb == 0.0
+    assert reliance.geometry > 1e-3 and reliance.state > 1e-3
+
+
+def test_disconnected_state_has_zero_state_reliance_and_noise_is_measured_apart():
+    policy = policy_of()
+    state_out = policy.model.observation_encoder.state_encoder.net[-1]
+    with torch.no_grad():
+        state_out.weight.zero_()  # the state feature is its bias: the same for every frame
+    reliance = measure_reliance(policy, window_of(policy))
+    assert reliance.state < 1e-5 and reliance.rgb > 1e-3  # a mean of equal features is equal up to rounding
+    assert measure_reliance(policy, window_of(policy), seed=1).noise != reliance.noise  # other draws, other spread
+
+
+def test_same_seed_gives_the_same_numbers():
+    policy = policy_of()
+    assert measure_reliance(policy, window_of(policy), seed=3) == measure_reliance(policy, window_of(policy), seed=3)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "expected"),
+    [
+        ({"modality_dropout": False}, {"rgb": "mean_feature", "geometry": "mean_feature", "state": "mean_feature"}),
+        ({"encoder": "rgb"}, {"rgb": "mean_feature", "state": "mean_feature"}),
+        ({"encoder": "pointcloud"}, {"geometry": "mean_feature", "state": "mean_feature"}),
+        ({"fusion": "early"}, {"rgb": "absent_token", "state": "mean_feature"}),
+    ],
+)
+def test_variants_remove_a_branch_the_way_they_were_trained_to_lack_it(overrides, expected):
+    policy = policy_of(**overrides)
+    reliance = measure_reliance(policy, window_of(policy))
+    assert reliance.removal == expected
+    assert {name for name in ("rgb", "geometry") if getattr(reliance, name) is not None} == set(expected) - {"state"}
+    assert all(removal_method(policy, branch) == method for branch, method in expected.items())
+
+
+def test_single_modality_baseline_with_a_constant_feature_has_zero_reliance_on_it():
+    policy = policy_of(encoder="pointcloud")
+    head = policy.model.observation_encoder.point_encoder.head[0]
+    with torch.no_grad():
+        head.weight.zero_()  # after the LayerNorm the DP3 feature is its (constant) bias
+    assert measure_reliance(policy, window_of(policy)).geometry < 1e-5

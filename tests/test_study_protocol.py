@@ -1,0 +1,179 @@
+"""vgdp-study --preset: preset checks, the training-log parser, and (slow) the smoke preset for real: demos →
+lerobot-train → lerobot-eval → vgdp-reliance → report, killed mid-run and resumed, and resumed from results alone."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from lerobot_vgdp.study.preset import PRESET_DIR, PresetError, load_preset
+from lerobot_vgdp.study.training_log import START_MARKER, TrainingLogError, loss_curve
+
+SMOKE_RESULTS = ["train.json", "iid/eval_info.json", "ood/eval_info.json", "reliance.json"]
+
+
+def write_study(tmp_path: Path, **changes) -> Path:
+    study = json.loads((PRESET_DIR / "smoke.json").read_text())
+    study["policies"] = {name: {**spec, "config": str(PRESET_DIR / spec["config"])}
+                         for name, spec in study["policies"].items()}
+    for key, value in changes.items():
+        section, _, field = key.partition("__")
+        if field:
+            study[section][field] = value
+        elif value is None:
+            study.pop(section)
+        else:
+            study[section] = value
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps(study))
+    return path
+
+
+def test_shipped_presets_load_with_the_papers_grid():
+    cpu = load_preset("cpu")
+    assert cpu.tasks == ("close_box",) and cpu.levels == (0, 2) and cpu.splits == ("iid", "ood")
+    assert set(cpu.policies) == {"vgdp", "dp", "dp3", "vgdp_no_dropout"} and cpu.eval.episodes == 50
+    paper = load_preset("paper")
+    assert len(paper.policies) == 8 and paper.demos.episodes == 100 and paper.demos.image_size == 256
+    assert paper.eval.episodes * len(paper.splits) == 200
+    assert load_preset("smoke").train.steps < 10
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"tasks": ["open_door"]}, "'tasks' must list distinct values of"),
+        ({"levels": [0, 0]}, "'levels' must list distinct values"),
+        ({"train__steps": -1}, "section 'train': 'steps' must be a non-negative integer, got -1"),
+        ({"train__args": ["num_points=3"]}, "'args' must be a list of '--key=value' strings"),
+        ({"eval": None}, "missing section 'eval'"),
+        ({"demos": {"image_size": 64}}, "section 'demos'"),
+        ({"train__learning_rate": 1.0}, "unknown key(s) ['learning_rate']"),
+        ({"policies": {"vgdp": {"config": "nowhere.json"}}}, "training config"),
+        ({"policies": {"a/b": {"config": "x.json"}}}, "a variant name may hold"),
+        ({"policies": {}}, "'policies' must map at least one variant"),
+    ],
+)
+def test_bad_presets_are_rejected_naming_the_key(tmp_path, changes, message):
+    with pytest.raises(PresetError, match="study file .*study.json") as error:
+        load_preset(write_study(tmp_path, **changes))
+    assert message in str(error.value)
+
+
+def test_unknown_preset_lists_the_known_ones():
+    with pytest.raises(PresetError, match=r"Unknown preset 'nope'.*'cpu'.*'smoke'"):
+        load_preset("nope")
+
+
+def test_loss_curve_reconstructs_rounded_steps_and_drops_steps_redone_after_a_resume(tmp_path):
+    line = "INFO 2026-12-16 ot_train.py:641 step:{shown} smpl:32K ep:9 epch:0.23 loss:{loss} lr:1.6e-05 updt_s:2.0"
+    log = tmp_path / "train.log"
+    log.write_text("\n".join([
+        f"{START_MARKER} 0",
+        line.format(shown="500", loss=0.9), line.format(shown="1K", loss=0.5),
+        line.format(shown="2K", loss=0.4),  # step 1500, lost when the run was killed before its checkpoint
+        f"{START_MARKER} 1000",
+        "Training:  50%|█████ | 1000/2000 [00:33<02:40, 3.22s/step]",
+        line.format(shown="2K", loss=0.3), line.format(shown="2K", loss=0.2),
+    ]) + "\n")
+    curve = loss_curve(log, log_freq=500)
+    assert [(p["step"], p["loss"]) for p in curve] == [(500, 0.9), (1000, 0.5), (1500, 0.3), (2000, 0.2)]
+    assert curve[0]["lr"] == 1.6e-05 and "smpl" not in curve[0]
+
+    log.write_text(f"{START_MARKER} 0\n" + line.format(shown="750", loss=1.0) + "\n")
+    with pytest.raises(TrainingLogError, match="expected the line of step 500 .* prints step:750"):
+        loss_curve(log, log_freq=500)
+
+
+def study_command(study: Path, output: Path, work: Path) -> list[str]:
+    return [str(Path(sys.executable).parent / "vgdp-study"), f"--preset={study}", f"--output-dir={output}",
+            f"--work-dir={work}", "--threads=1"]
+
+
+def mtimes(folder: Path) -> dict[str, int]:
+    return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in sorted(folder.rglob("*.json"))}
+
+
+def wait_for(path: Path, process: subprocess.Popen, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        assert process.poll() is None, f"the study ended before {path} appeared"
+        assert time.monotonic() < deadline, f"{path} did not appear within {timeout} s"
+        time.sleep(0.5)
+
+
+@pytest.mark.slow
+def test_smoke_study_killed_mid_run_resumes_without_redoing_finished_work(tmp_path):
+    # 30 steps with a checkpoint every 10, so that the kill lands mid-training
+    study = write_study(tmp_path, train__steps=30, train__save_freq=10, train__log_freq=5)
+    output, work = tmp_path / "results", tmp_path / "work"
+    command = study_command(study, output, work)
+    first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    dp3_work = work / "runs" / "dp3" / "close_box" / "level0"
+    try:  # kill it once dp3 (the second variant) has saved its first checkpoint
+        wait_for(dp3_work / "train" / "checkpoints" / "last" / "training_state" / "training_step.json", first, 600)
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    vgdp = output / "runs" / "vgdp" / "close_box" / "level0"
+    assert all((vgdp / name).is_file() for name in SMOKE_RESULTS)  # the first variant finished every stage
+    assert not (output / "runs" / "dp3" / "close_box" / "level0" / "train.json").exists()
+    finished = mtimes(output)
+    dataset_info = (work / "demos" / "close_box" / "level0" / "train" / "meta" / "info.json").stat().st_mtime_ns
+
+    result = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert all(mtimes(output)[name] == stamp for name, stamp in finished.items())  # nothing finished was redone
+    assert (work / "demos" / "close_box" / "level0" / "train" / "meta" / "info.json").stat().st_mtime_ns == dataset_info
+    dp3_train = json.loads((output / "runs" / "dp3" / "close_box" / "level0" / "train.json").read_text())
+    resumed_at = dp3_train["attempts"][-1]["start_step"]
+    assert [a["start_step"] for a in dp3_train["attempts"]] == [0, resumed_at] and resumed_at in (10, 20)
+    assert f"{START_MARKER} {resumed_at}" in (dp3_work / "train.log").read_text()  # resumed from its checkpoint
+    assert dp3_train["steps"] == 30 and [p["step"] for p in dp3_train["loss_curve"]] == list(range(5, 31, 5))
+
+    report = json.loads((output / "report.json").read_text())
+    assert report["missing"] == [] and set(report["reliance"]) == {"vgdp/close_box/L0", "dp3/close_box/L0"}
+    assert report["reliance"]["dp3/close_box/L0"]["rgb"] is None and set(report["fig1"]["points"]) == {"vgdp", "dp3"}
+    assert {run["paper_row"] for run in report["runs"]} == {"VGDP", "DP3 (PC-only)"}
+    markdown = (output / "report.md").read_text()
+    for heading in ("Table V", "Summary (Table I)", "Table II", "Table III", "Fig. 1", "Modality reliance", "Training"):
+        assert heading in markdown
+    plots = sorted(p.name for p in (output / "plots").glob("*.png"))
+    assert plots == ["fig1_success_vs_gap.png", "reliance.png", "success.png", "training_loss.png"]
+
+    # Another machine with only results/: nothing is trained or evaluated again; the report is rebuilt.
+    copied = tmp_path / "copied_results"
+    shutil.copytree(output, copied)
+    (copied / "report.md").unlink()
+    result = subprocess.run(study_command(study, copied, tmp_path / "new_work"), capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert not (tmp_path / "new_work" / "runs").exists() and (copied / "report.md").is_file()
+
+    # ... and a run whose checkpoint is gone and whose results are partial is trained again, consistently.
+    (copied / "runs" / "dp3" / "close_box" / "level0" / "ood" / "eval_info.json").unlink()
+    result = subprocess.run(study_command(study, copied, tmp_path / "new_work"), capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    retrained = json.loads((copied / "runs" / "dp3" / "close_box" / "level0" / "train.json").read_text())
+    assert retrained["run_id"] != dp3_train["run_id"]
+    for name in SMOKE_RESULTS[1:]:
+        content = json.loads((copied / "runs" / "dp3" / "close_box" / "level0" / name).read_text())
+        assert (content.get("vgdp_study") or content)["run_id"] == retrained["run_id"]
+    assert not (tmp_path / "new_work" / "runs" / "vgdp").exists()  # the complete run was left alone
+
+
+def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
+    from lerobot_vgdp.study.protocol import Protocol
+
+    output = tmp_path / "results"
+    Protocol(load_preset(write_study(tmp_path)), output, tmp_path / "work", threads=1)._check_study_file()
+    changed = load_preset(write_study(tmp_path, train__steps=5))
+    with pytest.raises(ValueError, match=r"different study \(changed: \['train'\]\)"):
+        Protocol(changed, output, tmp_path / "work", threads=1)._check_study_file()
