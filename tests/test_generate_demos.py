@@ -1,6 +1,7 @@
 """vgdp-generate-demos writes a LeRobotDataset with RGB, metric depth, camera metadata and per-frame extrinsics."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -52,3 +53,32 @@ def test_bad_arguments_are_rejected(tmp_path):
     (tmp_path / "exists").mkdir()
     with pytest.raises(FileExistsError, match="root"):
         generate_demos("close_box", 0, "iid", 1, tmp_path / "exists")
+
+
+def test_interrupted_run_leaves_no_staging_folder_and_stale_ones_are_swept(tmp_path, monkeypatch):
+    import gc
+
+    import lerobot_vgdp.cli.generate_demos as generate
+
+    def interrupted(env, dataset, episodes, seed):
+        frames, _ = generate.run_expert_episode(env, seed)
+        for frame in frames:
+            dataset.add_frame({**frame, "task": env.task_description})
+        dataset.save_episode()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(generate, "_record", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        generate_demos("close_box", 0, "iid", 2, tmp_path / "demos", image_size=32)
+    gc.collect()  # LeRobot's writers flush on garbage collection: they must have nothing left to write
+    assert list(tmp_path.iterdir()) == []
+
+    stale = tmp_path / ".demos.incomplete-dead"
+    (stale / "dataset" / "meta").mkdir(parents=True)
+    alive = tmp_path / ".demos.incomplete-alive"
+    alive.mkdir()
+    (alive / generate.OWNER_FILE).write_text(str(os.getpid()))  # a run still writing: left alone
+    other = tmp_path / ".demos_other.incomplete-x"
+    other.mkdir()
+    assert generate.remove_stale_staging(tmp_path / "demos") == [stale]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".demos.incomplete-alive", ".demos_other.incomplete-x"]

@@ -126,7 +126,7 @@ def test_save_load_round_trip_rebuilds_the_exact_step(tmp_path):
     assert entry["config"] == pipeline.steps[0].get_config()
     assert set(entry["config"]) == {
         "depth_key", "camera_intrinsics", "camera_extrinsics", "workspace_bounds", "num_points", "depth_unit",
-        "min_depth_m", "max_depth_m", "use_color", "rgb_key", "output_key", "valid_key", "use_cache",
+        "min_depth_m", "max_depth_m", "use_color", "rgb_key", "output_key", "valid_key", "use_cache", "allow_resize",
     }  # fmt: skip
     assert entry["config"]["max_depth_m"] == 2.5 and entry["config"]["num_points"] == 64
     loaded = DataProcessorPipeline.from_pretrained(tmp_path, config_filename="policy_preprocessor.json")
@@ -248,12 +248,21 @@ def test_missing_camera_params_are_reported():
         make_pipeline(camera_extrinsics=None)({DEPTH_KEY: depth_batch(1, None)})
 
 
-def test_resized_depth_uses_scaled_intrinsics():
+def test_resized_depth_is_an_error_unless_allowed_then_uses_scaled_intrinsics(caplog):
     full = CameraIntrinsics.from_fovy(60.0, 128, 96)
-    cloud = make_pipeline(camera_intrinsics=full.to_dict())({DEPTH_KEY: depth_batch(1, None)})[
-        "observation.pointcloud"
-    ]
-    assert on_scene_surfaces(cloud)
+    with pytest.raises(ValueError, match=r"`observation.images.front_depth` is 64x48 \(W x H\) but its camera "
+                                         r"intrinsics are for 128x96: pass --policy.allow_depth_resize=true"):
+        make_pipeline(camera_intrinsics=full.to_dict())({DEPTH_KEY: depth_batch(1, None)})
+    step = make_pipeline(camera_intrinsics=full.to_dict(), allow_resize=True)
+    for _ in range(2):
+        assert on_scene_surfaces(step({DEPTH_KEY: depth_batch(1, None)})["observation.pointcloud"])
+    assert caplog.text.count("rescaling them (allow_resize=True; reported once)") == 1
+
+
+def test_depth_of_another_aspect_ratio_is_an_error_even_when_resizing_is_allowed():
+    other_aspect = CameraIntrinsics.from_fovy(60.0, 640, 480 * 2)
+    with pytest.raises(ValueError, match="(?s)their aspect ratios differ.*vgdp-set-camera"):
+        make_pipeline(camera_intrinsics=other_aspect.to_dict(), allow_resize=True)({DEPTH_KEY: depth_batch(1, None)})
 
 
 def test_transform_features_adds_the_cloud():

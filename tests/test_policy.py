@@ -10,7 +10,7 @@ from lerobot_vgdp.fusion import ComplementarityAwareFusion, sample_modality_drop
 from lerobot_vgdp.geometry.camera import MissingCameraParamsError
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-from policy_helpers import RGB_KEY, online_frame, small_config, training_batch
+from policy_helpers import IDENTITY, RGB_KEY, online_frame, small_config, training_batch
 
 # The paper's Table II encoders and Table V ablations, as config switches on one head.
 VARIANTS = {
@@ -241,6 +241,38 @@ def test_set_dataset_feature_metadata_copies_camera_params_and_explains_missing_
         VGDPConfig().set_dataset_feature_metadata(features)
 
 
+def dataset_features(depth_shape: list[int], intrinsics: dict) -> dict:
+    return {
+        "observation.images.front": {"dtype": "video", "shape": [*depth_shape[:2], 3]},
+        "observation.images.front_depth": {"dtype": "video", "shape": depth_shape, "info": {
+            "is_depth_map": True, "camera_intrinsics": intrinsics, "camera_extrinsics": IDENTITY}},
+    }
+
+
+def test_training_rejects_intrinsics_of_another_resolution_naming_both_sizes():
+    vga = {"fx": 600.0, "fy": 600.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}
+    with pytest.raises(ValueError, match=r"front_depth` is 64x64 \(W x H\) but its camera intrinsics are for "
+                                         r"640x480: their aspect ratios differ(?s:.*)vgdp-set-camera"):
+        VGDPConfig().set_dataset_feature_metadata(dataset_features([64, 64, 1], vga))
+    with pytest.raises(ValueError, match="is 320x240 .* for 640x480: pass --policy.allow_depth_resize=true"):
+        VGDPConfig().set_dataset_feature_metadata(dataset_features([240, 320, 1], vga))
+    config = VGDPConfig(allow_depth_resize=True)
+    config.set_dataset_feature_metadata(dataset_features([240, 320, 1], vga))
+    assert config.camera_intrinsics == vga  # stored as given; the step rescales them per frame
+
+
+def test_missing_depth_names_the_key_looked_for_the_visual_features_and_the_flag():
+    features = {"observation.images.front": {"dtype": "video", "shape": [64, 64, 3]},
+                "observation.images.wrist": {"dtype": "image", "shape": [64, 64, 3]},
+                "observation.state": {"dtype": "float32", "shape": [8]}}
+    with pytest.raises(ValueError) as error:
+        VGDPConfig(image_key="observation.images.front").set_dataset_feature_metadata(features)
+    message = str(error.value)
+    assert "looked for the depth map `observation.images.front_depth`" in message
+    assert "['observation.images.front', 'observation.images.wrist']" in message
+    assert "--policy.depth_key=<key>" in message and "found no depth map" in message
+
+
 def test_diffusion_loss_is_the_mean_over_unpadded_actions():
     head = VGDPPolicy(small_config(encoder="pointcloud")).model.head
     head.unet.forward = lambda noisy, timesteps, global_cond: torch.zeros_like(noisy)  # error = noise ** 2
@@ -253,3 +285,34 @@ def test_diffusion_loss_is_the_mean_over_unpadded_actions():
     noise = torch.randn_like(actions)
     assert torch.isclose(loss, (noise**2)[~is_pad].mean())
     assert not torch.isclose(loss, (noise**2).mean())
+
+
+def test_observations_of_another_shape_are_rejected_naming_key_expected_and_received(tmp_path):
+    from lerobot.processor import PolicyProcessorPipeline
+
+    from lerobot_vgdp.policy.input_check import InputShapeError
+    from lerobot_vgdp.policy.processor_vgdp import make_vgdp_pre_post_processors
+
+    policy = VGDPPolicy(small_config()).eval()
+    frame = online_frame(training_batch(policy.config, batch_size=1))
+    wrong_state = {**frame, "observation.state": frame["observation.state"][:, :7]}
+    with pytest.raises(InputShapeError, match=r"`observation.state`: this checkpoint was trained on shape \(8,\) "
+                                              r"per frame .* received \(7,\)"):
+        policy.select_action(wrong_state)
+    bigger = {**frame, RGB_KEY: torch.rand(1, 3, 48, 48)}
+    with pytest.raises(InputShapeError, match=r"`observation.images.front`: .* shape \(3, 32, 32\) .* \(3, 48, 48\)"):
+        policy.predict_action_chunk(bigger)
+    batch = training_batch(policy.config)
+    batch[RGB_KEY] = torch.rand(4, 2, 3, 48, 48)
+    with pytest.raises(InputShapeError, match="observation.images.front"):
+        policy.train().forward(batch)
+
+    # Through the saved preprocessor, before the normalizer would fail on the state width.
+    preprocessor, _ = make_vgdp_pre_post_processors(policy.config)
+    preprocessor.save_pretrained(tmp_path, config_filename="policy_preprocessor.json")
+    loaded = PolicyProcessorPipeline.from_pretrained(tmp_path, config_filename="policy_preprocessor.json")
+    assert "vgdp_check_input_shapes" in (tmp_path / "policy_preprocessor.json").read_text()
+    raw = {RGB_KEY: torch.rand(3, 32, 32), "observation.images.front_depth": torch.full((1, 32, 32), 800.0),
+           "observation.state": torch.zeros(7)}
+    with pytest.raises(InputShapeError, match=r"`observation.state`.* received \(7,\)"):
+        loaded(raw)

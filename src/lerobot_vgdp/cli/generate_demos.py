@@ -8,10 +8,14 @@ video, metres in, ``info.is_depth_map: true``, camera intrinsics/extrinsics and 
 ``workspace_bounds`` in its ``info``), at level 2 also
 ``observation.front_extrinsics`` (16 floats, the episode's camera → robot-base pose, row-major), and
 ``observation.state``, ``action``, ``task``. Only successful episodes are kept. The dataset is written into a
-temporary folder next to ``root`` and renamed at the end, so an interrupted run leaves nothing that looks complete.
+temporary folder next to ``root`` (``.<name>.incomplete-*``, holding this tool's ``owner.pid``) and renamed at
+the end, so an interrupted run leaves nothing that looks complete; its writers are closed before the folder is
+removed, and staging folders of runs that died anyway (killed, no live owner) are swept by the next run.
 """
 
 import argparse
+import contextlib
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -32,6 +36,7 @@ from lerobot_vgdp.geometry.camera import CameraIntrinsics, camera_feature_info, 
 DEPTH_MIN_M, DEPTH_MAX_M = 0.1, 3.0
 # Give up when fewer than one attempt in this many succeeds.
 MAX_ATTEMPTS_PER_EPISODE = 3
+OWNER_FILE = "owner.pid"
 
 
 def dataset_features(image_size: int, level: int, intrinsics: CameraIntrinsics, extrinsics: np.ndarray) -> dict:
@@ -98,7 +103,10 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
     env = FrankaRGBDEnv(task=task, level=level, split=split, image_size=image_size, fps=fps)
     repo_id = repo_id or f"local/vgdp_{task}_l{level}_{split}"
     root.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.incomplete-", dir=root.parent))
+    remove_stale_staging(root)
+    staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(root), dir=root.parent))
+    (staging / OWNER_FILE).write_text(str(os.getpid()))
+    dataset = None
     try:
         env.reset(seed=seed)
         features = dataset_features(image_size, level, env.camera.intrinsics, env.camera.extrinsics(env.data))
@@ -111,10 +119,33 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
         (staging / "dataset").rename(root)
     finally:
         env.close()
+        if dataset is not None:  # else its writers flush into the removed folder when it is garbage-collected
+            with contextlib.suppress(Exception):
+                dataset.finalize()
         shutil.rmtree(staging, ignore_errors=True)
     print(f"Wrote {episodes} successful episodes of {task} (level {level}, {split}) to {root}; "
           f"discarded {discarded} failed episodes.")
     return root
+
+
+def _staging_prefix(root: Path) -> str:
+    return f".{root.name}.incomplete-"
+
+
+def _owner_alive(staging: Path) -> bool:
+    try:
+        os.kill(int((staging / OWNER_FILE).read_text()), 0)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def remove_stale_staging(root: Path) -> list[Path]:
+    """Removes this tool's staging folders of ``root`` whose run is gone (no owner file, or a dead owner)."""
+    stale = [path for path in root.parent.glob(f"{_staging_prefix(root)}*") if path.is_dir() and not _owner_alive(path)]
+    for path in stale:
+        shutil.rmtree(path, ignore_errors=True)
+    return stale
 
 
 def _record(env: FrankaRGBDEnv, dataset: LeRobotDataset, episodes: int, seed: int) -> int:

@@ -22,7 +22,9 @@ written to ``<output-dir>/report.md`` and ``report.json`` and printed.
 """
 
 import argparse
+import json
 import logging
+import os
 import shlex
 from pathlib import Path
 
@@ -30,7 +32,8 @@ from lerobot_vgdp.envs.configs import TASK_NAMES
 from lerobot_vgdp.study.report import SPLITS, build_report, load_results, load_runs, report_markdown, write_report
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyStepError
-from lerobot_vgdp.study.protocol import Protocol
+from lerobot_vgdp.study.readme import readme_section, update_readme
+from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
 from lerobot_vgdp.study.runner import LEVELS, StudyCellError, StudyConfig, run_study
 
 
@@ -65,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--eval-command", type=shlex.split, default=None,
                         help="command that runs lerobot-eval (default: the lerobot-eval next to this Python)")
     parser.add_argument("--report-only", action="store_true", help="only (re)write the report of --output-dir")
+    parser.add_argument("--readme", type=Path, default=None,
+                        help="also regenerate the results section of this README (between its vgdp-study markers)")
     return parser
 
 
@@ -84,12 +89,25 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> StudyC
         parser.error(str(error))
 
 
-def _report(output_dir: Path) -> None:
-    """Rebuilds the report of every finished cell under ``output_dir/runs`` and prints it."""
+def _preset_name(output_dir: Path) -> str:
+    """The preset a results folder was made by (its ``study.json``), else the folder's name."""
+    study = output_dir / STUDY_FILE
+    return json.loads(study.read_text())["name"] if study.is_file() else output_dir.name
+
+
+def _report(output_dir: Path, readme: Path | None = None, preset_name: str | None = None) -> None:
+    """Rebuilds the report of every finished cell under ``output_dir/runs``, prints it, and updates ``readme``."""
     runs = load_runs(output_dir / "runs")
     report = build_report(load_results(output_dir / "runs"), runs)
     written = write_report(output_dir, report, runs)
     print(report_markdown(report))
+    if readme is not None:
+        shown_dir = os.path.relpath(output_dir.resolve(), readme.resolve().parent)
+        try:
+            update_readme(readme, readme_section(report, preset_name or _preset_name(output_dir), shown_dir, output_dir))
+        except (OSError, ValueError) as error:
+            raise SystemExit(f"--readme {readme}: {error}") from error
+        written.append(readme)
     print("Report written: " + ", ".join(str(path) for path in written))
 
 
@@ -111,7 +129,7 @@ def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         raise SystemExit(f"{error}\nRerun the same command to resume: finished stages are kept.") from error
     except ValueError as error:  # results of another study in --output-dir
         raise SystemExit(str(error)) from error
-    _report(output_dir)
+    _report(output_dir, args.readme, preset.name)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -129,7 +147,7 @@ def main(argv: list[str] | None = None) -> None:
             parser.error("--report-only reads finished cells; it takes no --policy.")
         if not load_results(args.output_dir / "runs"):
             parser.error(f"--output-dir {args.output_dir} holds no finished cell (runs/*/*/level*/*/eval_info.json).")
-        _report(args.output_dir)
+        _report(args.output_dir, args.readme)
         return
     config = _config(parser, args)
     try:

@@ -203,6 +203,35 @@ def _set_camera_command(depth_key: str) -> str:
     )
 
 
+class CameraResolutionError(ValueError):
+    """Depth whose resolution is not the one its intrinsics are for."""
+
+
+def check_resolution(intrinsics: CameraIntrinsics, width: int, height: int, depth_key: str,
+                     allow_resize: bool) -> bool:
+    """Intrinsics must be those of the depth image's own resolution; returns True where they must be rescaled.
+
+    A depth image of another size with the same aspect ratio is accepted only with ``allow_resize`` (the
+    intrinsics are then rescaled as for a plain resize, ``CameraIntrinsics.scaled_to``); another aspect ratio
+    is always an error (a crop, or intrinsics of another camera mode).
+    """
+    if (width, height) == (intrinsics.width, intrinsics.height):
+        return False
+    same_aspect = width * intrinsics.height == height * intrinsics.width
+    if allow_resize and same_aspect:
+        return True
+    remedy = (
+        "their aspect ratios differ, so no resize makes them agree"
+        if not same_aspect
+        else "pass --policy.allow_depth_resize=true to rescale the intrinsics as for a plain resize"
+    )
+    raise CameraResolutionError(
+        f"`{depth_key}` is {width}x{height} (W x H) but its camera intrinsics are for "
+        f"{intrinsics.width}x{intrinsics.height}: {remedy}. Intrinsics must refer to the stored depth resolution; "
+        f"write them with:\n  {_set_camera_command(depth_key)}"
+    )
+
+
 def read_camera_params(features: dict[str, Any], depth_key: str) -> tuple[CameraIntrinsics, np.ndarray]:
     """Reads (intrinsics, 4x4 cam→base extrinsics) from a dataset ``features`` dict (``meta/info.json``)."""
     if depth_key not in features:
@@ -239,10 +268,10 @@ def write_camera_params(
         raise ValueError(
             f"Feature {depth_key!r} in {info_path} is not a depth map (info.is_depth_map is not true)."
         )
-    if (intrinsics.width, intrinsics.height) != _feature_size(features[depth_key]):
+    if (intrinsics.width, intrinsics.height) != feature_size(features[depth_key]):
         raise ValueError(
             f"Camera intrinsics are for {intrinsics.width}x{intrinsics.height} but {depth_key!r} stores "
-            f"{_feature_size(features[depth_key])[0]}x{_feature_size(features[depth_key])[1]} images (W x H)."
+            f"{feature_size(features[depth_key])[0]}x{feature_size(features[depth_key])[1]} images (W x H)."
         )
     entries = camera_feature_info(intrinsics, extrinsics)
     features[depth_key]["info"] = {**feature_info, **entries}
@@ -250,7 +279,7 @@ def write_camera_params(
     return entries
 
 
-def _feature_size(feature: dict[str, Any]) -> tuple[int, int]:
+def feature_size(feature: dict[str, Any]) -> tuple[int, int]:
     """(W, H) of an image feature whose shape is (H, W, C) as LeRobot stores it."""
     shape = feature["shape"]
     names = feature.get("names") or []

@@ -9,6 +9,7 @@ Dataset batches (their complementary data carries LeRobot's ``index``) are cache
 are never cached: they do not repeat.
 """
 
+import logging
 import math
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -20,7 +21,7 @@ from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeatur
 from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry, TransitionKey
 
 from lerobot_vgdp.geometry.cache import PointCloudCache, frame_digest
-from lerobot_vgdp.geometry.camera import CameraIntrinsics, extrinsics_key, validate_extrinsics
+from lerobot_vgdp.geometry.camera import CameraIntrinsics, check_resolution, extrinsics_key, validate_extrinsics
 from lerobot_vgdp.geometry.pointcloud import (
     FPS_BUCKET_HEIGHT,
     FPS_START_INDEX,
@@ -52,10 +53,11 @@ class DepthToPointCloudStep(ObservationProcessorStep):
 
     Input depth is (B, 1, H, W) or (B, T, 1, H, W), integer (always mm) or float (``depth_unit``). Outputs:
     ``output_key`` (B, [T], N, 3|6) float32, ``valid_key`` (B, [T]) bool, and the depth under ``depth_key``
-    replaced by float32 metres with invalid pixels set to 0. If the arriving depth has another resolution
-    than the intrinsics, they are rescaled as for a resize (fx by W'/W, fy by H'/H, the principal point
-    so that a centred one stays centred; see ``CameraIntrinsics.scaled_to``). A cropped depth image is
-    not detectable and would need its own intrinsics.
+    replaced by float32 metres with invalid pixels set to 0. Depth of another resolution than the intrinsics
+    is an error, unless ``allow_resize`` and the aspect ratio is the same: then the intrinsics are rescaled as
+    for a resize (fx by W'/W, fy by H'/H, the principal point so that a centred one stays centred; see
+    ``CameraIntrinsics.scaled_to``), logged once. A cropped depth image is not detectable and needs its own
+    intrinsics.
 
     Args:
         depth_key: Observation key of the depth image.
@@ -72,6 +74,7 @@ class DepthToPointCloudStep(ObservationProcessorStep):
         output_key: Where the cloud is written.
         valid_key: Where the per-frame validity flag is written (False where no point survived).
         use_cache: Cache the clouds of dataset frames (``$VGDP_CACHE_DIR`` or ~/.cache/lerobot_vgdp/pointclouds).
+        allow_resize: Accept depth of another resolution with the intrinsics' aspect ratio (see above).
     """
 
     depth_key: str = "observation.images.front_depth"
@@ -87,8 +90,10 @@ class DepthToPointCloudStep(ObservationProcessorStep):
     output_key: str = "observation.pointcloud"
     valid_key: str = "observation.pointcloud_is_valid"
     use_cache: bool = True
+    allow_resize: bool = False
 
     _cache: PointCloudCache | None = field(default=None, init=False, repr=False, compare=False)
+    _reported_resize: bool = field(default=False, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.depth_unit not in DEPTH_UNIT_SCALE:
@@ -258,7 +263,10 @@ class DepthToPointCloudStep(ObservationProcessorStep):
                 f"DepthToPointCloudStep has no camera_intrinsics for {self.depth_key!r}. Store them in the "
                 "dataset with vgdp-set-camera (the policy reads them from meta/info.json) or pass camera_intrinsics."
             )
-        intrinsics = self._intrinsics.scaled_to(width=raw.shape[-1], height=raw.shape[-2])
+        height, width = raw.shape[-2:]
+        if check_resolution(self._intrinsics, width, height, self.depth_key, self.allow_resize):
+            self._report_resize(width, height)
+        intrinsics = self._intrinsics.scaled_to(width=width, height=height)
         dataset_indices = self._dataset_indices()
         cache = self._frame_cache() if dataset_indices is not None else None
         steps_per_item = math.prod(leading[1:])
@@ -285,6 +293,14 @@ class DepthToPointCloudStep(ObservationProcessorStep):
             if cache is not None:
                 cache.put(key, clouds[frame].copy())
         return clouds, is_valid
+
+    def _report_resize(self, width: int, height: int) -> None:
+        if not self._reported_resize:
+            self._reported_resize = True
+            logging.warning(
+                "%s is %dx%d, its intrinsics are for %dx%d: rescaling them (allow_resize=True; reported once).",
+                self.depth_key, width, height, self._intrinsics.width, self._intrinsics.height,
+            )
 
     def _compute(
         self,

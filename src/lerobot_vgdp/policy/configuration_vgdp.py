@@ -7,7 +7,15 @@ from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 
-from lerobot_vgdp.geometry.camera import DEPTH_SUFFIX, MissingCameraParamsError, extrinsics_key, read_camera_params
+from lerobot_vgdp.geometry.camera import (
+    DEPTH_SUFFIX,
+    CameraIntrinsics,
+    MissingCameraParamsError,
+    check_resolution,
+    extrinsics_key,
+    feature_size,
+    read_camera_params,
+)
 
 ENCODERS = ("vgdp", "rgb", "rgbd", "pointcloud")
 FUSIONS = ("cross_attention", "concat", "early")
@@ -61,6 +69,9 @@ class VGDPConfig(PreTrainedConfig):
             None keeps every valid point (or takes `workspace_bounds` from the dataset's depth feature info).
         depth_unit: Unit of float depth reaching the policy ("mm" as LeRobotDataset returns it by default, or
             "m" with `--dataset.depth_output_unit=m`). uint16 depth is always millimetres.
+        allow_depth_resize: Accept depth of another resolution than the camera intrinsics (same aspect ratio
+            only), rescaling the intrinsics as for a resize. Off: such depth is an error, in training (against
+            the dataset's stored resolution) and at inference (against each frame).
         min_depth_m: Nearer depth is invalid.
         max_depth_m: Farther depth is invalid; also scales depth for the "rgbd" encoder.
         down_dims: UNet widths, as in Diffusion Policy.
@@ -117,6 +128,7 @@ class VGDPConfig(PreTrainedConfig):
     camera_extrinsics: list[list[float]] | None = None
     workspace_bounds: list[list[float]] | None = None
     depth_unit: str = "mm"
+    allow_depth_resize: bool = False
     min_depth_m: float = 0.05
     max_depth_m: float = 3.0
 
@@ -232,6 +244,10 @@ class VGDPConfig(PreTrainedConfig):
             intrinsics, extrinsics = read_camera_params(features, depth_key)
             self.camera_intrinsics = self.camera_intrinsics or intrinsics.to_dict()
             self.camera_extrinsics = self.camera_extrinsics or extrinsics.tolist()
+        if depth_key in features:
+            width, height = feature_size(features[depth_key])
+            check_resolution(CameraIntrinsics.from_dict(self.camera_intrinsics), width, height, depth_key,
+                             self.allow_depth_resize)
         if self.workspace_bounds is None:
             self.workspace_bounds = features[depth_key].get("info", {}).get("workspace_bounds")
 
@@ -297,9 +313,15 @@ def _dataset_depth_key(features: dict[str, dict], image_key: str | None) -> str:
     depth_keys = [k for k, ft in features.items() if (ft.get("info") or {}).get("is_depth_map")]
     if image_key is not None and image_key + DEPTH_SUFFIX in depth_keys:
         return image_key + DEPTH_SUFFIX
-    if len(depth_keys) != 1:
-        raise ValueError(
-            f"The dataset has depth maps {depth_keys or 'none'} (features with info.is_depth_map); VGDP needs "
-            "exactly one, or `--policy.depth_key` / `--policy.image_key` to choose."
-        )
-    return depth_keys[0]
+    if len(depth_keys) == 1:
+        return depth_keys[0]
+    visual = sorted(k for k, ft in features.items() if ft.get("dtype") in ("video", "image"))
+    cameras = [k for k in visual if k not in depth_keys]
+    expected = f"`{(image_key or (cameras[0] if len(cameras) == 1 else 'observation.images.<cam>')) + DEPTH_SUFFIX}`"
+    found = f"the depth maps {depth_keys}" if depth_keys else "no depth map"
+    raise ValueError(
+        f"VGDP looked for the depth map {expected} (the RGB camera's key + '{DEPTH_SUFFIX}', a feature with "
+        f"info.is_depth_map: true in meta/info.json) and found {found}; the dataset's visual features are {visual}. "
+        "Choose the depth key with --policy.depth_key=<key> (and the RGB camera with --policy.image_key=<key>), "
+        "or record depth of the same camera."
+    )

@@ -22,6 +22,7 @@ from torch import Tensor, nn
 from lerobot_vgdp.diffusion_head import DiffusionHead
 from lerobot_vgdp.fusion import sample_modality_dropout
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
+from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
 
 RGB_VALID_KEY = "vgdp.rgb_is_valid"
@@ -79,6 +80,7 @@ class VGDPPolicy(PreTrainedPolicy):
         self.ema_model = copy.deepcopy(self.model).requires_grad_(False) if config.use_ema else None
         self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self._reported_missing: set[str] = set()
+        self._input_shapes = expected_shapes(config.input_features)
         self.reset()
 
     # ------------------------------------------------------------------ training
@@ -129,6 +131,7 @@ class VGDPPolicy(PreTrainedPolicy):
                 f"VGDP training batch lacks {missing} (has {sorted(batch)}). The point cloud is made by the "
                 "policy preprocessor from the depth key: run batches through it first."
             )
+        check_observation_shapes(batch, self._input_shapes)
         state = batch[OBS_STATE]
         if state.ndim != 3 or state.shape[1] != self.config.n_obs_steps:
             raise ValueError(
@@ -165,6 +168,7 @@ class VGDPPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """One action (B, A) from one observation, re-planning a chunk every `n_action_steps` calls."""
         batch = {k: v for k, v in batch.items() if k != ACTION}  # offline evaluation batches carry actions
+        check_observation_shapes(batch, self._input_shapes)
         batch = self._with_missing_modalities_filled(batch)
         self._queues = populate_queues(self._queues, batch)
         if len(self._queues[ACTION]) == 0:
@@ -175,6 +179,7 @@ class VGDPPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """The next `n_action_steps` actions (B, n_action_steps, A) from a batch of observation windows."""
+        check_observation_shapes(batch, self._input_shapes)
         if batch[OBS_STATE].ndim == 2:
             return self._predict_chunk_from_frame(batch, noise)
         return self._predict_chunk(self.with_validity(batch), noise)

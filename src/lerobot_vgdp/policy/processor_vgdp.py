@@ -1,6 +1,7 @@
 """VGDP's pre/post-processing pipelines (found by LeRobot's factory as `make_vgdp_pre_post_processors`).
 
-Input: rename → add batch dim → depth → point cloud (CPU, cached for dataset frames) → device → normalize.
+Input: rename → add batch dim → shape check → depth → point cloud (CPU, cached for dataset frames) → device →
+normalize. The shape check (``policy/input_check.py``) names a key whose per-frame shape is not the checkpoint's.
 The point-cloud step runs before the device step so that FPS works on CPU memory whatever the policy device,
 and the normalizer skips raw depth and camera poses (they are geometry in metres, not image statistics).
 Output: unnormalize → CPU. Every step is a registered LeRobot step, so the pipelines saved with a checkpoint
@@ -20,6 +21,7 @@ from lerobot.processor import (
 
 from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
+from lerobot_vgdp.policy.input_check import CheckInputShapesStep, expected_shapes
 
 
 def make_depth_to_pointcloud_step(config: VGDPConfig) -> DepthToPointCloudStep:
@@ -30,6 +32,7 @@ def make_depth_to_pointcloud_step(config: VGDPConfig) -> DepthToPointCloudStep:
         workspace_bounds=config.workspace_bounds,
         num_points=config.num_points,
         depth_unit=config.depth_unit,
+        allow_resize=config.allow_depth_resize,
         min_depth_m=config.min_depth_m,
         max_depth_m=config.max_depth_m,
         use_color=config.use_pointcloud_color,
@@ -53,7 +56,8 @@ def make_vgdp_pre_post_processors(
         norm_map=config.normalization_mapping,
         stats=dataset_stats,
     )
-    input_steps = [steps.rename_observations, steps.add_batch_dim]
+    check_shapes = CheckInputShapesStep(expected_shapes(config.input_features))
+    input_steps = [steps.rename_observations, steps.add_batch_dim, check_shapes]
     if config.uses_depth:
         input_steps.append(make_depth_to_pointcloud_step(config))
     input_steps += [steps.to_device, normalize]

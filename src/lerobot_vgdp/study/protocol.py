@@ -208,20 +208,32 @@ class Protocol:
                        f"--config_path={self.checkpoint(run) / 'pretrained_model' / 'train_config.json'}",
                        "--resume=true"]
         log = work / "train.log"
+        self._close_interrupted_attempt(record, log, start)
         with log.open("a") as handle:
             handle.write(f"{START_MARKER} {start}\n")
         logger.info(f"lerobot-train {run} from step {start} to {self.preset.train.steps} (log: {log})")
+        # Recorded before the launch, so that an attempt killed with the study (no `finally` runs) is still counted.
+        attempt = {"start_step": start, "started_at": time.time(), "threads": self.threads}
+        record["attempts"].append(attempt)
+        write_json_atomically(work / RUN_RECORD, record)
         began = time.monotonic()
         try:
             run_logged(command, log, f"lerobot-train of {run}", self.threads, append=True)
         finally:
-            record["attempts"].append({"start_step": start, "end_step": self._trained_steps(run),
-                                       "wall_s": round(time.monotonic() - began, 1)})
+            attempt.update(end_step=self._trained_steps(run), wall_s=round(time.monotonic() - began, 1))
             write_json_atomically(work / RUN_RECORD, record)
         if self._trained_steps(run) != self.preset.train.steps:
             raise StudyStepError(f"lerobot-train of {run} exited at step {self._trained_steps(run)}, expected "
                                  f"{self.preset.train.steps}; see {log}")
         self._prune_checkpoints(run)
+
+    @staticmethod
+    def _close_interrupted_attempt(record: dict[str, Any], log: Path, resumed_step: int) -> None:
+        """An attempt killed with the study ran until its log was last written, and kept its last checkpoint."""
+        for attempt in record["attempts"]:
+            if "wall_s" not in attempt:
+                attempt.update(end_step=resumed_step, interrupted=True,
+                               wall_s=round(max(0.0, log.stat().st_mtime - attempt["started_at"]), 1))
 
     def _prune_checkpoints(self, run: Run) -> None:
         """Keeps only the final checkpoint (each holds weights, EMA and optimizer state: ~300 MB on CPU configs)."""

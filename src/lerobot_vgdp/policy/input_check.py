@@ -1,0 +1,65 @@
+"""Observations must have the per-frame shapes a checkpoint was trained on (``config.json`` ``input_features``).
+
+A 96×96 camera into a 64×64 checkpoint, or a 7-wide state into an 8-wide one, would otherwise run silently (the
+ResNet pools any size) or fail deep inside torch. The check runs twice: as the first step of VGDP's preprocessor
+(``vgdp_check_input_shapes``, before normalization, whose statistics would fail first on a wrong state width),
+and in the policy itself for callers that skip the preprocessor. Both raise :class:`InputShapeError` naming the
+key, the expected and the received shape.
+"""
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
+from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
+
+CHECKED_TYPES = (FeatureType.VISUAL, FeatureType.STATE, FeatureType.ENV)
+
+
+class InputShapeError(ValueError):
+    """An observation whose per-frame shape is not the checkpoint's."""
+
+
+def expected_shapes(features: dict[str, PolicyFeature]) -> dict[str, list[int]]:
+    """Per-frame shapes of the inputs worth checking (cameras, depth, state), as plain lists (JSON-ready)."""
+    return {key: list(feature.shape) for key, feature in features.items() if feature.type in CHECKED_TYPES}
+
+
+def check_observation_shapes(observation: dict[str, Any], shapes: dict[str, list[int]]) -> None:
+    """Every present key's trailing dimensions must equal its per-frame shape (leading batch/time dims are free)."""
+    for key, shape in shapes.items():
+        value = observation.get(key)
+        if not isinstance(value, torch.Tensor):
+            continue
+        received = tuple(value.shape[-len(shape):]) if value.ndim >= len(shape) else tuple(value.shape)
+        if received != tuple(shape):
+            raise InputShapeError(
+                f"`{key}`: this checkpoint was trained on shape {tuple(shape)} per frame (input_features in its "
+                f"config.json), but received {received} (a tensor of shape {tuple(value.shape)}). Feed "
+                "observations of the training resolution and width (e.g. lerobot-eval --env.image_size=...)."
+            )
+
+
+@ProcessorStepRegistry.register(name="vgdp_check_input_shapes")
+@dataclass
+class CheckInputShapesStep(ObservationProcessorStep):
+    """Raises :class:`InputShapeError` for an observation of another shape than the checkpoint's.
+
+    Args:
+        shapes: Observation key → per-frame shape (e.g. ``{"observation.state": [8]}``).
+    """
+
+    shapes: dict[str, list[int]] = field(default_factory=dict)
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        check_observation_shapes(observation, self.shapes)
+        return observation
+
+    def get_config(self) -> dict[str, Any]:
+        return {"shapes": self.shapes}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
