@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_vgdp.study.preset import PRESET_DIR, PresetError, load_preset
-from lerobot_vgdp.study.training_log import START_MARKER, TrainingLogError, loss_curve
+from lerobot_vgdp.study.training_log import START_MARKER, TrainingLogError, loss_curve, training_attempts
 
 SMOKE_RESULTS = ["train.json", "iid/eval_info.json", "ood/eval_info.json", "reliance.json"]
 
@@ -89,6 +89,21 @@ def test_loss_curve_reconstructs_rounded_steps_and_drops_steps_redone_after_a_re
     log.write_text(f"{START_MARKER} 0\n" + line.format(shown="750", loss=1.0) + "\n")
     with pytest.raises(TrainingLogError, match="expected the line of step 500 .* prints step:750"):
         loss_curve(log, log_freq=500)
+
+
+def test_training_attempts_take_wall_time_from_the_log_even_for_a_killed_attempt(tmp_path):
+    log = tmp_path / "train.log"
+    log.write_text("\n".join([
+        f"{START_MARKER} 0",  # an older marker without timestamp: the first LeRobot line starts the clock
+        "INFO 2026-12-16 15:36:07 ot_train.py:272 {'batch_size': 32,",
+        "INFO 2026-12-16 16:09:07 ot_train.py:641 step:525 smpl:17K loss:0.092",  # then killed: no more lines
+        f"{START_MARKER} 500 at 2026-12-16 16:10:00 threads=2",
+        "INFO 2026-12-16 16:10:09 ot_train.py:298 Creating dataset",
+        "Training: 100%|██████████| 1500/1500",
+        "INFO 2026-12-16 16:40:00 ot_train.py:770 End of training",
+    ]) + "\n")
+    assert training_attempts(log) == [{"start_step": 0, "threads": None, "wall_s": 1980.0},
+                                      {"start_step": 500, "threads": 2, "wall_s": 1800.0}]
 
 
 def study_command(study: Path, output: Path, work: Path) -> list[str]:

@@ -30,7 +30,7 @@ from lerobot_vgdp.study.preset import StudyPreset
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit
 from lerobot_vgdp.study.report import EVAL_INFO, RELIANCE_RESULT, TRAIN_RESULT, cell_dir
-from lerobot_vgdp.study.training_log import START_MARKER, loss_curve
+from lerobot_vgdp.study.training_log import loss_curve, start_marker, training_attempts
 
 STUDY_FILE = "study.json"
 RUN_RECORD = "run.json"
@@ -197,7 +197,7 @@ class Protocol:
         if record is None or start == 0:  # nothing to resume: start clean (a run killed before its first save)
             shutil.rmtree(work / "train", ignore_errors=True)
             work.mkdir(parents=True, exist_ok=True)
-            record = {"run_id": uuid.uuid4().hex[:12], "command": self.train_command(run, dataset), "attempts": []}
+            record = {"run_id": uuid.uuid4().hex[:12], "command": self.train_command(run, dataset)}
             write_json_atomically(work / RUN_RECORD, record)
         if start >= self.preset.train.steps:
             return
@@ -208,32 +208,14 @@ class Protocol:
                        f"--config_path={self.checkpoint(run) / 'pretrained_model' / 'train_config.json'}",
                        "--resume=true"]
         log = work / "train.log"
-        self._close_interrupted_attempt(record, log, start)
         with log.open("a") as handle:
-            handle.write(f"{START_MARKER} {start}\n")
+            handle.write(start_marker(start, self.threads) + "\n")
         logger.info(f"lerobot-train {run} from step {start} to {self.preset.train.steps} (log: {log})")
-        # Recorded before the launch, so that an attempt killed with the study (no `finally` runs) is still counted.
-        attempt = {"start_step": start, "started_at": time.time(), "threads": self.threads}
-        record["attempts"].append(attempt)
-        write_json_atomically(work / RUN_RECORD, record)
-        began = time.monotonic()
-        try:
-            run_logged(command, log, f"lerobot-train of {run}", self.threads, append=True)
-        finally:
-            attempt.update(end_step=self._trained_steps(run), wall_s=round(time.monotonic() - began, 1))
-            write_json_atomically(work / RUN_RECORD, record)
+        run_logged(command, log, f"lerobot-train of {run}", self.threads, append=True)
         if self._trained_steps(run) != self.preset.train.steps:
             raise StudyStepError(f"lerobot-train of {run} exited at step {self._trained_steps(run)}, expected "
                                  f"{self.preset.train.steps}; see {log}")
         self._prune_checkpoints(run)
-
-    @staticmethod
-    def _close_interrupted_attempt(record: dict[str, Any], log: Path, resumed_step: int) -> None:
-        """An attempt killed with the study ran until its log was last written, and kept its last checkpoint."""
-        for attempt in record["attempts"]:
-            if "wall_s" not in attempt:
-                attempt.update(end_step=resumed_step, interrupted=True,
-                               wall_s=round(max(0.0, log.stat().st_mtime - attempt["started_at"]), 1))
 
     def _prune_checkpoints(self, run: Run) -> None:
         """Keeps only the final checkpoint (each holds weights, EMA and optimizer state: ~300 MB on CPU configs)."""
@@ -246,6 +228,8 @@ class Protocol:
     def publish_training(self, run: Run, dataset: Path) -> None:
         """Writes ``train.json``: settings, steps, wall time, loss curve, hardware and commit of the training."""
         record = self._run_record(run)
+        log = self.run_work_dir(run) / "train.log"
+        attempts = training_attempts(log)
         train_config = self.checkpoint(run) / "pretrained_model" / "train_config.json"
         info = json.loads((dataset / "meta" / "info.json").read_text())
         result = {
@@ -255,12 +239,12 @@ class Protocol:
             "steps": self._trained_steps(run),
             "batch_size": self.preset.train.batch_size,
             "seed": self.preset.train.seed,
-            "wall_s": round(sum(a["wall_s"] for a in record["attempts"]), 1),
-            "attempts": record["attempts"],
+            "wall_s": sum(a["wall_s"] for a in attempts),
+            "attempts": attempts,
             "dataset": {"episodes": info["total_episodes"], "frames": info["total_frames"],
                         "image_size": self.preset.demos.image_size, "seed": self.preset.demos.seed},
             "command": record["command"],
-            "loss_curve": loss_curve(self.run_work_dir(run) / "train.log", self.preset.train.log_freq),
+            "loss_curve": loss_curve(log, self.preset.train.log_freq),
             "hardware": hardware(self.threads),
             "commit": project_commit(),
             "train_config": json.loads(train_config.read_text()),

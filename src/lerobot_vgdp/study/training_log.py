@@ -5,9 +5,14 @@ updt_s:0.9 data_s:0.3 ...`` plus the policy's own metrics). It prints the step a
 (``1K`` for 1000..1499), so the exact step is reconstructed: the study writes ``START_MARKER <step>`` before
 each (re)started training, and the k-th line after it is step ``first multiple of log_freq above start`` +
 ``(k-1)·log_freq``. A line whose printed step disagrees with that is an error, not a silently shifted curve.
+
+The wall time of each (re)start is read from the same log: from the marker's timestamp (or, for a marker without
+one, the first of LeRobot's ``INFO <date> <time>`` lines after it) to the last timestamped line before the next
+marker, so an attempt killed with the study (which then writes nothing more) still counts up to its last line.
 """
 
 import re
+from datetime import datetime
 from pathlib import Path
 
 START_MARKER = "# vgdp-study: training starts at step"
@@ -15,6 +20,7 @@ METRIC = re.compile(r"([A-Za-z_/]+):(-?[0-9.]+(?:e[-+]?[0-9]+)?[KMBTQ]?)(?=\s|$)
 SUFFIXES = {"": 1, "K": 1e3, "M": 1e6, "B": 1e9, "T": 1e12, "Q": 1e15}
 # Rounded counters: exact values come from the step, not from the printed text.
 COUNTERS = {"step", "smpl", "ep"}
+TIMESTAMP = re.compile(r"(\d{4}-\d{2}-\d{2})[ T](\d{2}:\d{2}:\d{2})")
 
 
 class TrainingLogError(ValueError):
@@ -34,13 +40,49 @@ def _printed_step_matches(printed: str, step: int) -> bool:
     return abs(value - step) <= scale / 2  # LeRobot prints round(step / scale)
 
 
+THREADS = re.compile(r"threads=(\d+)")
+
+
+def start_marker(step: int, threads: int | None) -> str:
+    """The line the study writes before it (re)starts a training at ``step`` with ``threads`` threads."""
+    stamp = datetime.now().isoformat(sep=" ", timespec="seconds")
+    return f"{START_MARKER} {step} at {stamp}" + ("" if threads is None else f" threads={threads}")
+
+
+def _marker_step(line: str) -> int:
+    return int(line.removeprefix(START_MARKER).split()[0])
+
+
+def _timestamp(line: str) -> datetime | None:
+    match = TIMESTAMP.search(line)
+    return None if match is None else datetime.fromisoformat(f"{match[1]} {match[2]}")
+
+
+def training_attempts(log_path: str | Path) -> list[dict[str, float]]:
+    """One dict per (re)start: ``start_step``, ``wall_s`` (between its first and last timestamp), ``threads``."""
+    attempts: list[dict] = []
+    for line in Path(log_path).read_text(errors="replace").splitlines():
+        if line.startswith(START_MARKER):
+            threads = THREADS.search(line)
+            attempts.append({"start_step": _marker_step(line), "first": _timestamp(line), "last": None,
+                             "threads": None if threads is None else int(threads[1])})
+        elif attempts and (stamp := _timestamp(line)) is not None:
+            attempts[-1]["first"] = attempts[-1]["first"] or stamp
+            attempts[-1]["last"] = stamp
+    return [
+        {"start_step": a["start_step"], "threads": a["threads"],
+         "wall_s": (a["last"] - a["first"]).total_seconds() if a["first"] and a["last"] else 0.0}
+        for a in attempts
+    ]
+
+
 def loss_curve(log_path: str | Path, log_freq: int) -> list[dict[str, float]]:
     """One dict per logged step (``step``, ``loss``, ``lr``, ``updt_s``, ``data_s``, ... as floats), in order."""
     curve: list[dict[str, float]] = []
     next_step = None
     for line_number, line in enumerate(Path(log_path).read_text(errors="replace").splitlines(), start=1):
         if line.startswith(START_MARKER):
-            start = int(line.removeprefix(START_MARKER).strip())
+            start = _marker_step(line)
             next_step = (start // log_freq + 1) * log_freq
             curve = [point for point in curve if point["step"] <= start]  # steps redone after a resume
             continue
