@@ -28,13 +28,13 @@ import os
 import shlex
 from pathlib import Path
 
-from lerobot_vgdp.envs.configs import TASK_NAMES
-from lerobot_vgdp.study.report import SPLITS, build_report, load_results, load_runs, report_markdown, write_report
+from lerobot_vgdp.envs.configs import LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.study.report import build_report, load_results, load_runs, report_markdown, write_report
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyStepError
 from lerobot_vgdp.study.readme import readme_section, update_readme
 from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
-from lerobot_vgdp.study.runner import LEVELS, StudyCellError, StudyConfig, run_study
+from lerobot_vgdp.study.runner import StudyCellError, StudyConfig, run_study
 
 
 def parse_policy(text: str) -> tuple[str, str]:

@@ -26,6 +26,9 @@ DEPTH_KEY = f"{OBS_IMAGES}.{DEPTH_ENV_KEY}"
 EXTRINSICS_ENV_KEY = f"{CAMERA}_extrinsics"
 # Task names, kept here (not imported from tasks.py, which needs MuJoCo) so that bad CLI input fails early.
 TASK_NAMES = ("close_box", "stack_cube", "insert_peg", "pick_place_butter", "pick_place_tomato", "pick_place_soup")
+# The paper's randomization levels (L0 fixed, L1 appearance and table pose, L2 also the camera) and scene splits.
+LEVELS = (0, 1, 2)
+SPLITS = ("iid", "ood")
 
 if GYM_ID not in gym.registry:
     gym.register(id=GYM_ID, entry_point="lerobot_vgdp.envs.franka_env:FrankaRGBDEnv")

@@ -17,10 +17,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from lerobot_vgdp.envs.configs import LEVELS, SPLITS
 from lerobot_vgdp.envs.scene import CAMERA_NAME, LIGHT_NAME, SURFACES, TABLE_BODY, TABLE_CENTER, CameraPose, TextureStyle, material_name
 
-LEVELS = (0, 1, 2)
-SPLITS = ("iid", "ood")
 FOVY_DEG = 45.0
 NOMINAL_CAMERA = CameraPose(target=(0.4, 0.0, 0.12), distance=1.4, azimuth_deg=25.0, elevation_deg=35.0)
 # Level-0 texture of each surface (indices into TEXTURES, all in the IID half).

@@ -20,10 +20,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.envs.configs import TASK_NAMES
-from lerobot_vgdp.study.report import SPLITS
+from lerobot_vgdp.envs.configs import LEVELS, SPLITS, TASK_NAMES
 
-LEVELS = (0, 1, 2)
 # Presets that ship with the repository: <repo>/configs/study/<name>.json (this file is src/lerobot_vgdp/study/).
 PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "study"
 

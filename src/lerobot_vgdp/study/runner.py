@@ -14,31 +14,26 @@ import logging
 import os
 import re
 import shutil
-import subprocess
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.envs.configs import TASK_NAMES
+from lerobot_vgdp.envs.configs import LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
-from lerobot_vgdp.study.report import EVAL_INFO, SPLITS, cell_dir
+from lerobot_vgdp.study.processes import StudyStepError, cli_command, log_tail, run_logged
+from lerobot_vgdp.study.report import EVAL_INFO, cell_dir
 
 CELL_INFO = "cell.json"
 EVAL_LOG = "eval.log"
-LEVELS = (0, 1, 2)
 # A policy name becomes a folder name; keep it to characters that are safe in paths on every OS.
 POLICY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
-# Lines of a failed run's log quoted in the error.
-LOG_TAIL_LINES = 25
 
 logger = logging.getLogger(__name__)
 
 
 def default_eval_command() -> list[str]:
     """The ``lerobot-eval`` of this Python's environment, which also works when the venv is not activated."""
-    sibling = Path(sys.executable).parent / "lerobot-eval"
-    return [str(sibling)] if sibling.is_file() else ["lerobot-eval"]
+    return cli_command("lerobot-eval")
 
 
 @dataclass(frozen=True)
@@ -140,7 +135,7 @@ def _check_choices(argument: str, values: list, choices: tuple) -> None:
         raise ValueError(f"{argument} lists a value twice: {values}.")
 
 
-class StudyCellError(RuntimeError):
+class StudyCellError(StudyStepError):
     """A ``lerobot-eval`` run of the study failed; the message quotes the end of its log."""
 
 
@@ -204,14 +199,14 @@ def _run_cell(config: StudyConfig, cell: Cell, final_dir: Path) -> None:
     shutil.rmtree(partial_dir, ignore_errors=True)  # left by an interrupted run
     partial_dir.mkdir(parents=True)
     log_path = partial_dir / EVAL_LOG
-    with log_path.open("w") as log:
-        command = eval_arguments(config, cell, partial_dir)
-        returncode = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT).returncode
+    try:
+        run_logged(eval_arguments(config, cell, partial_dir), log_path, f"lerobot-eval of {cell}", threads=None)
+    except StudyStepError as error:
+        raise StudyCellError(str(error)) from error
     info_path = partial_dir / EVAL_INFO
-    if returncode != 0 or not info_path.is_file():
-        tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-LOG_TAIL_LINES:])
-        reason = f"exit status {returncode}" if returncode != 0 else f"no {EVAL_INFO} written"
-        raise StudyCellError(f"lerobot-eval of {cell} failed ({reason}); full log: {log_path}\n{tail}")
+    if not info_path.is_file():
+        raise StudyCellError(f"lerobot-eval of {cell} failed (no {EVAL_INFO} written); full log: {log_path}\n"
+                             f"{log_tail(log_path)}")
     # lerobot-eval records absolute video paths, which must point into the final folder after the rename.
     info = _replace_paths(json.loads(info_path.read_text()), str(partial_dir), str(final_dir))
     write_json_atomically(info_path, info)
