@@ -18,6 +18,7 @@ from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
+from lerobot_vgdp.policy.offline import action_errors, dataset_windows
 from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
 
 BIN = Path(sys.executable).parent
@@ -69,6 +70,16 @@ def test_lerobot_train_then_from_pretrained_acts(tmp_path):
     policy.reset()
     assert torch.isfinite(policy.select_action(preprocessor(no_rgb))).all()
 
+    # The offline check of `make demo`: executed chunks on dataset windows against the demonstrated ones.
+    windows = dataset_windows(checkpoint, tmp_path / "data", "local/vgdp_tabletop", frames=6)
+    assert windows.window[POINTCLOUD_KEY].shape == (6, 2, 256, 3) and windows.actions.shape == (6, 8, 8)
+    errors = action_errors(windows)
+    demonstrated = LeRobotDataset("local/vgdp_tabletop", root=tmp_path / "data").hf_dataset["action"]
+    mean = torch.stack(list(demonstrated)).mean(dim=0)
+    expected = ((mean - windows.actions).pow(2).mean(-1) * windows.valid).sum() / windows.valid.sum()
+    assert errors["mean action"] == pytest.approx(expected.item(), rel=1e-4)
+    assert errors["trained"] != errors["untrained"] and all(v >= 0 for v in errors.values())
+
 
 @pytest.mark.slow
 def test_sim_demos_train_and_lerobot_eval(tmp_path):
@@ -83,6 +94,16 @@ def test_sim_demos_train_and_lerobot_eval(tmp_path):
     overall = json.loads((tmp_path / "eval" / "eval_info.json").read_text())["overall"]
     assert overall["n_episodes"] == 2 and 0.0 <= overall["pc_success"] <= 100.0
     assert all(Path(p).is_file() for p in overall["video_paths"])
+
+    # The same checkpoint on a camera of another resolution: a clear error, not a silent run.
+    result = subprocess.run(
+        [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=vgdp_franka", "--env.task=close_box",
+         "--env.image_size=96", "--env.episode_length=4", "--eval.n_episodes=1", "--eval.batch_size=1",
+         "--policy.device=cpu", f"--output_dir={tmp_path / 'eval96'}"],
+        capture_output=True, text=True, env={**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}, timeout=600,
+    )
+    assert result.returncode != 0
+    assert "trained on shape (3, 64, 64) per frame" in result.stderr and "(3, 96, 96)" in result.stderr
 
 
 def test_dataset_without_camera_params_fails_with_the_fix(tmp_path):

@@ -273,6 +273,16 @@ def test_missing_depth_names_the_key_looked_for_the_visual_features_and_the_flag
     assert "--policy.depth_key=<key>" in message and "found no depth map" in message
 
 
+def test_sample_prediction_regresses_the_clean_chunk():
+    head = VGDPPolicy(small_config(encoder="pointcloud", prediction_type="sample")).model.head
+    head.unet.forward = lambda noisy, timesteps, global_cond: torch.zeros_like(noisy)  # error = actions ** 2
+    actions = torch.randn(2, 16, 8)
+    assert torch.isclose(head.loss(torch.zeros(2, 1), actions, None), (actions**2).mean())
+    assert head.sample(torch.zeros(3, 1)).shape == (3, 16, 8)
+    with pytest.raises(ValueError, match="prediction_type"):
+        small_config(prediction_type="v_prediction")
+
+
 def test_diffusion_loss_is_the_mean_over_unpadded_actions():
     head = VGDPPolicy(small_config(encoder="pointcloud")).model.head
     head.unet.forward = lambda noisy, timesteps, global_cond: torch.zeros_like(noisy)  # error = noise ** 2

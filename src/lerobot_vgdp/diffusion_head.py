@@ -2,8 +2,9 @@
 
 The UNet is LeRobot's own `DiffusionConditionalUnet1d` (the same network `DiffusionPolicy` uses, so speed and
 quality comparisons are like for like); the schedulers are diffusers'. Training noises the action chunk with
-DDPM and regresses the noise (epsilon prediction) with an L2 loss masked where the chunk runs past the end of
-the episode (`action_is_pad`). Inference samples with DDIM (default, few steps) or DDPM.
+DDPM and regresses the noise (epsilon prediction, the paper's and Diffusion Policy's default) or the clean chunk
+(``prediction_type="sample"``, which LeRobot's DiffusionPolicy also offers) with an L2 loss masked where the chunk
+runs past the end of the episode (`action_is_pad`). Inference samples with DDIM (default, few steps) or DDPM.
 """
 
 from typing import Any
@@ -38,7 +39,7 @@ class DiffusionHead(nn.Module):
             beta_schedule=config.beta_schedule,
             clip_sample=config.clip_sample,
             clip_sample_range=config.clip_sample_range,
-            prediction_type="epsilon",
+            prediction_type=config.prediction_type,
         )
         scheduler_cls = DDIMScheduler if config.inference_scheduler == "DDIM" else DDPMScheduler
         self.inference_scheduler = scheduler_cls.from_config(self.train_scheduler.config)
@@ -51,7 +52,8 @@ class DiffusionHead(nn.Module):
             0, self.train_scheduler.config.num_train_timesteps, (actions.shape[0],), device=actions.device
         )
         noisy = self.train_scheduler.add_noise(actions, noise, timesteps)
-        error = F.mse_loss(self.unet(noisy, timesteps, global_cond=global_cond), noise, reduction="none")
+        target = noise if self.train_scheduler.config.prediction_type == "epsilon" else actions
+        error = F.mse_loss(self.unet(noisy, timesteps, global_cond=global_cond), target, reduction="none")
         if action_is_pad is None:
             return error.mean()
         valid = (~action_is_pad).unsqueeze(-1).to(error.dtype)
@@ -67,6 +69,6 @@ class DiffusionHead(nn.Module):
         self.inference_scheduler.set_timesteps(self.num_inference_steps)
         for t in self.inference_scheduler.timesteps:
             timestep = torch.full(sample.shape[:1], t, dtype=torch.long, device=sample.device)
-            eps = self.unet(sample, timestep, global_cond=global_cond)
-            sample = self.inference_scheduler.step(eps, t, sample).prev_sample
+            prediction = self.unet(sample, timestep, global_cond=global_cond)
+            sample = self.inference_scheduler.step(prediction, t, sample).prev_sample
         return sample

@@ -4,8 +4,10 @@
    as a LeRobotDataset with native depth and camera parameters.
 2. `lerobot-train --policy.type=vgdp`: a short CPU-sized training run.
 3. `lerobot-eval --env.type=vgdp_franka`: closed-loop success rate in the simulator, with videos.
-4. An offline action-error check on demonstration frames (trained vs. untrained network vs. the mean action): a short CPU run
-   rarely solves the task, but it must have learnt something.
+4. An offline action-error check on demonstration frames: the executed action chunk of the trained policy against
+   the demonstrated one, next to the same network untrained and to always predicting the mean action. A CPU run
+   this short rarely solves the task in closed loop, but it must beat both; the README's results section shows
+   what longer training reaches.
 
 Each command is printed before it runs, so it can be copied. Everything goes to `outputs/demo/` (replaced).
 """
@@ -20,20 +22,24 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-
 OUTPUT_ROOT = Path("outputs/demo")
+OFFLINE_FRAMES = 64
 
 
 @dataclass
 class DemoSettings:
-    """The embedded default: a few minutes on 2 CPU cores.
+    """The embedded default: under 10 minutes on 2 idle CPU cores, after setup.
+
+    The policy regresses the clean action chunk (``--policy.prediction_type=sample``) instead of the paper's noise
+    (epsilon): measured on this demo's data (``close_box`` L0, 12 episodes, batch 16), the executed chunk's error
+    after 200 steps was 0.015 with sample prediction and 0.067 with epsilon, against 0.026 for always predicting
+    the mean action; epsilon needs far longer training (the study's presets keep it, as the paper does).
 
     Args:
         task, level: Simulated task and randomization level of the demonstrations and the evaluation.
         episodes: Successful expert episodes to record.
         image_size: RGB-D image side (pixels); small for CPU.
-        steps, batch_size: Training length.
+        steps, batch_size, learning_rate: Training length and optimizer.
         eval_episodes: Closed-loop evaluation episodes.
     """
 
@@ -41,8 +47,9 @@ class DemoSettings:
     level: int = 0
     episodes: int = 12
     image_size: int = 64
-    steps: int = 300
-    batch_size: int = 8
+    steps: int = 200
+    batch_size: int = 16
+    learning_rate: float = 5e-4
     eval_episodes: int = 4
 
 
@@ -55,41 +62,12 @@ def run(*command: str) -> None:
 def train_command(settings: DemoSettings, dataset: Path, output: Path) -> list[str]:
     return [
         "lerobot-train", "--policy.type=vgdp", "--policy.device=cpu", "--policy.push_to_hub=false",
-        "--policy.down_dims=[64,128,256]", "--policy.num_points=512", "--policy.optimizer_lr=1e-3",
-        "--policy.scheduler_warmup_steps=50",
+        "--policy.down_dims=[64,128,256]", "--policy.num_points=256", f"--policy.optimizer_lr={settings.learning_rate}",
+        "--policy.scheduler_warmup_steps=20", "--policy.prediction_type=sample",
         f"--dataset.repo_id=local/vgdp_demo_{settings.task}", f"--dataset.root={dataset}",
         f"--steps={settings.steps}", f"--batch_size={settings.batch_size}", "--num_workers=0",
         f"--save_freq={settings.steps}", "--log_freq=50", f"--output_dir={output}",
     ]
-
-
-def offline_action_errors(checkpoint: Path, dataset: Path, repo_id: str, frames: int = 48) -> dict[str, float]:
-    """Mean squared error of the first predicted action vs. the demonstrated one on `frames` dataset frames.
-
-    For the trained checkpoint, the same network freshly initialized (what training started from), and the
-    dataset's mean action.
-    """
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from lerobot.policies.factory import make_pre_post_processors
-
-    from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-
-    trained = VGDPPolicy.from_pretrained(checkpoint)
-    torch.manual_seed(0)
-    untrained = VGDPPolicy(trained.config).eval()
-    preprocessor, postprocessor = make_pre_post_processors(trained.config, pretrained_path=str(checkpoint))
-    data = LeRobotDataset(repo_id, root=dataset)
-    mean_action = torch.as_tensor(data.meta.stats["action"]["mean"], dtype=torch.float32)
-    errors = {"trained": 0.0, "untrained": 0.0, "mean action": 0.0}
-    for index in torch.linspace(0, len(data) - 1, frames).long().tolist():
-        frame = data[index]
-        observation = preprocessor({k: v for k, v in frame.items() if k.startswith("observation.")})
-        for name, policy in (("trained", trained), ("untrained", untrained)):
-            policy.reset()
-            action = postprocessor(policy.select_action(dict(observation)))[0]
-            errors[name] += ((action - frame["action"]) ** 2).mean().item() / frames
-        errors["mean action"] += ((mean_action - frame["action"]) ** 2).mean().item() / frames
-    return errors
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -112,13 +90,20 @@ def main(argv: list[str] | None = None) -> None:
         f"--output_dir={eval_dir}")
 
     overall = json.loads((eval_dir / "eval_info.json").read_text())["overall"]
-    errors = offline_action_errors(checkpoint, dataset, f"local/vgdp_demo_{settings.task}")
+    import lerobot_vgdp  # noqa: F401  (registers the policy and its processor steps in this process)
+    from lerobot_vgdp.policy.offline import action_errors, dataset_windows
+
+    windows = dataset_windows(checkpoint, dataset, f"local/vgdp_demo_{settings.task}", OFFLINE_FRAMES)
+    errors = action_errors(windows)
+    verdict = "beats" if errors["trained"] < min(errors["untrained"], errors["mean action"]) else "does NOT beat"
     print(f"""
 VGDP demo finished ({settings.task}, level {settings.level}, {settings.steps} CPU training steps)
   checkpoint:           {checkpoint}
   closed-loop success:  {overall['pc_success']:.1f} % over {overall['n_episodes']} episodes (videos: {eval_dir / 'videos'})
   offline action MSE:   {errors['trained']:.4f} trained, {errors['untrained']:.4f} untrained, {errors['mean action']:.4f} mean action
-A CPU run this short rarely solves the task; see README for full-length (GPU) configs.""")
+                        (executed chunks on {OFFLINE_FRAMES} demonstration windows): the trained policy {verdict} both
+A run this short learns the motion but rarely solves the task in closed loop; the README's "Results" section has
+VGDP against DP and DP3 after longer training (vgdp-study --preset cpu).""")
 
 
 if __name__ == "__main__":

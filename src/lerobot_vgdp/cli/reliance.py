@@ -13,28 +13,6 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-import torch
-
-
-def heldout_window(checkpoint: Path, dataset_root: Path, repo_id: str, frames: int):
-    """(policy, preprocessed (frames, n_obs_steps, ...) window of evenly spaced dataset frames)."""
-    from lerobot.datasets.factory import resolve_delta_timestamps
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
-    from lerobot.policies.factory import make_pre_post_processors
-
-    from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-
-    policy = VGDPPolicy.from_pretrained(checkpoint).eval()
-    preprocessor, _ = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
-    meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
-    dataset = LeRobotDataset(repo_id, root=dataset_root, delta_timestamps=resolve_delta_timestamps(policy.config, meta))
-    if frames > len(dataset):
-        raise ValueError(f"--frames {frames} is more than the {len(dataset)} frames of {dataset_root}.")
-    indices = torch.linspace(0, len(dataset) - 1, frames).round().long().tolist()
-    batch = torch.utils.data.default_collate([dataset[i] for i in indices])
-    window = preprocessor({key: value for key, value in batch.items() if key.startswith("observation.")})
-    return policy, window
-
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="vgdp-reliance", description=__doc__.split("\n\n")[0])
@@ -55,11 +33,12 @@ def main(argv: list[str] | None = None) -> None:
 
     import lerobot_vgdp  # noqa: F401  (registers the policy type and the point-cloud step)
     from lerobot_vgdp.geometry.atomic_io import write_json_atomically
+    from lerobot_vgdp.policy.offline import dataset_windows
     from lerobot_vgdp.policy.reliance import measure_reliance
 
-    policy, window = heldout_window(args.checkpoint, args.dataset_root, args.repo_id, args.frames)
-    reliance = measure_reliance(policy, window, seed=args.seed)
-    config = policy.config
+    windows = dataset_windows(args.checkpoint, args.dataset_root, args.repo_id, args.frames)
+    reliance = measure_reliance(windows.policy, windows.window, seed=args.seed)
+    config = windows.policy.config
     result = {
         **asdict(reliance),
         "run_id": args.run_id,

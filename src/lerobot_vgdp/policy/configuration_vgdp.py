@@ -20,6 +20,7 @@ from lerobot_vgdp.geometry.camera import (
 ENCODERS = ("vgdp", "rgb", "rgbd", "pointcloud")
 FUSIONS = ("cross_attention", "concat", "early")
 SCHEDULERS = ("DDPM", "DDIM")
+PREDICTION_TYPES = ("epsilon", "sample")
 POINTCLOUD_KEY = "observation.pointcloud"
 POINTCLOUD_VALID_KEY = "observation.pointcloud_is_valid"
 
@@ -81,6 +82,8 @@ class VGDPConfig(PreTrainedConfig):
         use_film_scale_modulation: FiLM with scale and bias (True) or bias only.
         gradient_checkpointing: Checkpoint the UNet's residual blocks to save memory.
         num_train_timesteps: DDPM training steps.
+        prediction_type: What the UNet regresses: "epsilon" (the noise; the paper and Diffusion Policy) or
+            "sample" (the clean action chunk).
         beta_schedule, beta_start, beta_end: DDPM noise schedule.
         clip_sample, clip_sample_range: Clip the denoised sample at each step.
         inference_scheduler: "DDIM" or "DDPM" sampling at inference (DDPM training either way).
@@ -140,6 +143,7 @@ class VGDPConfig(PreTrainedConfig):
     gradient_checkpointing: bool = False
 
     num_train_timesteps: int = 100
+    prediction_type: str = "epsilon"
     beta_schedule: str = "squaredcos_cap_v2"
     beta_start: float = 0.0001
     beta_end: float = 0.02
@@ -164,6 +168,7 @@ class VGDPConfig(PreTrainedConfig):
         _check_choice("encoder", self.encoder, ENCODERS)
         _check_choice("fusion", self.fusion, FUSIONS)
         _check_choice("inference_scheduler", self.inference_scheduler, SCHEDULERS)
+        _check_choice("prediction_type", self.prediction_type, PREDICTION_TYPES)
         _check_choice("depth_unit", self.depth_unit, ("mm", "m"))
         if not 0.0 <= self.modality_dropout_p <= 0.5:
             raise ValueError(
