@@ -14,6 +14,7 @@ matplotlib.use("Agg")  # headless: never open a window
 import matplotlib.pyplot as plt  # noqa: E402
 
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically  # noqa: E402
+from lerobot_vgdp.study.report_markdown import wilson_interval  # noqa: E402
 
 PLOTS_DIR = "plots"
 BRANCH_COLORS = {"rgb": "tab:red", "geometry": "tab:blue", "state": "tab:gray"}
@@ -29,17 +30,22 @@ def _save(figure: plt.Figure, path: Path) -> Path:
 
 
 def success_plot(report: dict, path: Path) -> Path:
-    """Grouped bars: success per policy at each level × split, one panel per task (Table V as a picture)."""
+    """Grouped bars: success per policy at each level × split with 95 % Wilson intervals, one panel per task."""
     tasks, columns = report["tasks"], [(lv, s) for lv in report["levels"] for s in report["splits"]]
-    cells = {(c["policy"], c["task"], c["level"], c["split"]): c["pc_success"] for c in report["cells"]}
+    cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
     policies = list(report["policies"])
     figure, axes = plt.subplots(1, len(tasks), figsize=(1.2 + 1.3 * len(columns) * len(tasks), 3.2), squeeze=False)
     width = 0.8 / len(policies)
     for axis, task in zip(axes[0], tasks, strict=True):
         for index, policy in enumerate(policies):
-            values = [cells.get((policy, task, level, split), float("nan")) for level, split in columns]
+            found = [cells.get((policy, task, level, split)) for level, split in columns]
+            values = [float("nan") if c is None else c["pc_success"] for c in found]
+            intervals = [(v, v) if c is None else wilson_interval(c["pc_success"], c["n_episodes"])
+                         for v, c in zip(values, found, strict=True)]
+            errors = [[v - low for v, (low, _) in zip(values, intervals, strict=True)],
+                      [high - v for v, (_, high) in zip(values, intervals, strict=True)]]
             positions = [column + (index - (len(policies) - 1) / 2) * width for column in range(len(columns))]
-            axis.bar(positions, values, width, label=policy)
+            axis.bar(positions, values, width, yerr=errors, capsize=2, label=policy)
         axis.set_xticks(range(len(columns)), [f"L{level} {split.upper()}" for level, split in columns])
         axis.set_ylim(0, 100)
         axis.set_title(task)

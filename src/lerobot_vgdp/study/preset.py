@@ -137,10 +137,12 @@ class StudyPreset:
     device: str = "cpu"
 
     def to_json(self) -> dict[str, Any]:
-        """The resolved preset (paths as strings), recorded with the results to detect a changed preset."""
+        """The resolved preset, recorded with the results (``study.json``) to detect a changed study."""
         content = asdict(self)
-        content["policies"] = {
-            name: {"config": spec.config.name, "args": list(spec.args)} for name, spec in self.policies.items()
+        content["policies"] = {  # the config's content, not its path: an edited config is a changed study
+            name: {"config": spec.config.name, "config_content": json.loads(spec.config.read_text()),
+                   "args": list(spec.args)}
+            for name, spec in self.policies.items()
         }
         return json.loads(json.dumps(content, default=str))
 
