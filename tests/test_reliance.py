@@ -27,23 +27,15 @@ def policy_of(seed: int = 0, **overrides) -> VGDPPolicy:
     return VGDPPolicy(small_config(use_ema=False, num_inference_steps=3, **overrides)).eval()
 
 
-def test_disconnected_geometry_branch_has_zero_geometry_reliance():
+@pytest.mark.parametrize(("disconnected", "connected"), [("geometry", "rgb"), ("rgb", "geometry")])
+def test_a_disconnected_fusion_branch_has_zero_reliance(disconnected, connected):
     policy = policy_of()
     fusion = policy.model.observation_encoder.fusion
-    disconnect(fusion.project_geometry, fusion.absent_geometry)
+    disconnect(getattr(fusion, f"project_{disconnected}"), getattr(fusion, f"absent_{disconnected}"))
     reliance = measure_reliance(policy, window_of(policy))
-    assert reliance.geometry == 0.0
-    assert reliance.rgb > 1e-3 and reliance.state > 1e-3 and reliance.noise > 1e-2
+    assert getattr(reliance, disconnected) == 0.0
+    assert getattr(reliance, connected) > 1e-3 and reliance.state > 1e-3 and reliance.noise > 1e-2
     assert reliance.removal == {"rgb": "absent_token", "geometry": "absent_token", "state": "mean_feature"}
-
-
-def test_disconnected_rgb_branch_has_zero_rgb_reliance():
-    policy = policy_of()
-    fusion = policy.model.observation_encoder.fusion
-    disconnect(fusion.project_rgb, fusion.absent_rgb)
-    reliance = measure_reliance(policy, window_of(policy))
-    assert reliance.rgb == 0.0
-    assert reliance.geometry > 1e-3 and reliance.state > 1e-3
 
 
 def test_disconnected_state_has_zero_state_reliance_and_noise_is_measured_apart():
