@@ -78,7 +78,7 @@ def test_loss_curve_reconstructs_rounded_steps_and_drops_steps_redone_after_a_re
         f"{START_MARKER} 0",
         line.format(shown="500", loss=0.9), line.format(shown="1K", loss=0.5),
         line.format(shown="2K", loss=0.4),  # step 1500, lost when the run was killed before its checkpoint
-        f"{START_MARKER} 1000",
+        "Training:  77%|███████▋  | 1540/2000 [04:29<01:20,  3.70s/step]" + f"{START_MARKER} 1000",  # killed mid-line
         "Training:  50%|█████ | 1000/2000 [00:33<02:40, 3.22s/step]",
         line.format(shown="2K", loss=0.3), line.format(shown="2K", loss=0.2),
     ]) + "\n")

@@ -209,7 +209,7 @@ class Protocol:
                        "--resume=true"]
         log = work / "train.log"
         with log.open("a") as handle:
-            handle.write(start_marker(start, self.threads) + "\n")
+            handle.write("\n" + start_marker(start, self.threads) + "\n")  # a killed run may end mid-line
         logger.info(f"lerobot-train {run} from step {start} to {self.preset.train.steps} (log: {log})")
         run_logged(command, log, f"lerobot-train of {run}", self.threads, append=True)
         if self._trained_steps(run) != self.preset.train.steps:

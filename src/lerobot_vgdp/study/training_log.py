@@ -49,6 +49,15 @@ def start_marker(step: int, threads: int | None) -> str:
     return f"{START_MARKER} {step} at {stamp}" + ("" if threads is None else f" threads={threads}")
 
 
+def _lines(log_path: str | Path) -> list[str]:
+    """The log's lines (tqdm's carriage returns split too), with each start marker on a line of its own.
+
+    A training killed mid progress bar leaves a line without its newline, which the next marker would continue.
+    """
+    text = Path(log_path).read_text(errors="replace").replace(START_MARKER, "\n" + START_MARKER)
+    return text.splitlines()
+
+
 def _marker_step(line: str) -> int:
     return int(line.removeprefix(START_MARKER).split()[0])
 
@@ -61,7 +70,7 @@ def _timestamp(line: str) -> datetime | None:
 def training_attempts(log_path: str | Path) -> list[dict[str, float]]:
     """One dict per (re)start: ``start_step``, ``wall_s`` (between its first and last timestamp), ``threads``."""
     attempts: list[dict] = []
-    for line in Path(log_path).read_text(errors="replace").splitlines():
+    for line in _lines(log_path):
         if line.startswith(START_MARKER):
             threads = THREADS.search(line)
             attempts.append({"start_step": _marker_step(line), "first": _timestamp(line), "last": None,
@@ -80,7 +89,7 @@ def loss_curve(log_path: str | Path, log_freq: int) -> list[dict[str, float]]:
     """One dict per logged step (``step``, ``loss``, ``lr``, ``updt_s``, ``data_s``, ... as floats), in order."""
     curve: list[dict[str, float]] = []
     next_step = None
-    for line_number, line in enumerate(Path(log_path).read_text(errors="replace").splitlines(), start=1):
+    for line_number, line in enumerate(_lines(log_path), start=1):
         if line.startswith(START_MARKER):
             start = _marker_step(line)
             next_step = (start // log_freq + 1) * log_freq
