@@ -97,13 +97,13 @@ def test_training_attempts_take_wall_time_from_the_log_even_for_a_killed_attempt
         f"{START_MARKER} 0",  # an older marker without timestamp: the first LeRobot line starts the clock
         "INFO 2026-12-16 15:36:07 ot_train.py:272 {'batch_size': 32,",
         "INFO 2026-12-16 16:09:07 ot_train.py:641 step:525 smpl:17K loss:0.092",  # then killed: no more lines
-        f"{START_MARKER} 500 at 2026-12-16 16:10:00 threads=2",
+        f"{START_MARKER} 500 at 2026-12-16 16:10:00 threads=2 commit=abc",
         "INFO 2026-12-16 16:10:09 ot_train.py:298 Creating dataset",
         "Training: 100%|██████████| 1500/1500",
         "INFO 2026-12-16 16:40:00 ot_train.py:770 End of training",
     ]) + "\n")
-    assert training_attempts(log) == [{"start_step": 0, "threads": None, "wall_s": 1980.0},
-                                      {"start_step": 500, "threads": 2, "wall_s": 1800.0}]
+    assert training_attempts(log) == [{"start_step": 0, "threads": None, "commit": None, "wall_s": 1980.0},
+                                      {"start_step": 500, "threads": 2, "commit": "abc", "wall_s": 1800.0}]
 
 
 def study_command(study: Path, output: Path, work: Path) -> list[str]:

@@ -209,7 +209,7 @@ class Protocol:
                        "--resume=true"]
         log = work / "train.log"
         with log.open("a") as handle:
-            handle.write("\n" + start_marker(start, self.threads) + "\n")  # a killed run may end mid-line
+            handle.write("\n" + start_marker(start, self.threads, project_commit()) + "\n")  # may follow a cut line
         logger.info(f"lerobot-train {run} from step {start} to {self.preset.train.steps} (log: {log})")
         run_logged(command, log, f"lerobot-train of {run}", self.threads, append=True)
         if self._trained_steps(run) != self.preset.train.steps:
@@ -245,8 +245,8 @@ class Protocol:
                         "image_size": self.preset.demos.image_size, "seed": self.preset.demos.seed},
             "command": record["command"],
             "loss_curve": loss_curve(log, self.preset.train.log_freq),
-            "hardware": hardware(self.threads),
-            "commit": project_commit(),
+            "hardware": hardware(threads=None),  # threads and commit of each attempt are in "attempts"
+            "commit": sorted({a["commit"] for a in attempts if a["commit"]}) or [project_commit()],
             "train_config": json.loads(train_config.read_text()),
         }
         self.result_dir(run).mkdir(parents=True, exist_ok=True)

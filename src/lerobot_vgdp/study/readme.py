@@ -46,7 +46,8 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
     datasets = sorted({(d["episodes"], d["frames"], d["image_size"]) for run in runs if (d := run.get("dataset"))})
     steps = sorted({run["steps"] for run in runs})
     episodes = sorted({c["n_episodes"] for c in report["cells"]})
-    commits = sorted({run["commit"] for run in runs if run.get("commit")})
+    commits = sorted({commit for run in runs for commit in run.get("commits", [])})
+    threads = sorted({count for run in runs for count in run.get("threads", [])})
     hours = sum(run["wall_s"] for run in runs if run.get("wall_s")) / 3600
     return [
         f"Reproduce with `vgdp-study --preset {preset}` (resumable; small results land in `{output_dir}/`, which is "
@@ -58,7 +59,8 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
         f"- Training: {', '.join(map(str, steps))} steps per policy, same demonstrations, seed and budget for every "
         f"variant; {hours:.1f} CPU-hours of training in all",
         f"- Evaluation: {'/'.join(map(str, episodes))} episodes per level × split (`lerobot-eval`)",
-        f"- Hardware: {'; '.join(hardware) or 'not recorded'}",
+        f"- Hardware: {'; '.join(hardware) or 'not recorded'}"
+        + (f"; {'/'.join(map(str, threads))} thread(s) per training process" if threads else ""),
         f"- Code: commit {', '.join(c[:12] for c in commits) or 'not recorded'}",
         "",
     ]

@@ -135,12 +135,18 @@ def _run_summary(record: RunRecord) -> dict:
         "paper_row": paper_row(train.get("train_config")), "steps": steps, "wall_s": train.get("wall_s"),
         "s_per_step": train["wall_s"] / steps if steps and train.get("wall_s") else None,
         "final_loss": statistics.fmean(tail) if tail else None,
-        "hardware": train.get("hardware"), "commit": train.get("commit"), "dataset": train.get("dataset"),
+        "hardware": train.get("hardware"), "dataset": train.get("dataset"),
+        "commits": _as_list(train.get("commit")),
+        "threads": sorted({a["threads"] for a in train.get("attempts", []) if a.get("threads")}),
     }
     if record.reliance is not None:
         summary["reliance"] = {key: record.reliance.get(key) for key in ("rgb", "geometry", "state", "noise")}
         summary["reliance"]["removal"] = record.reliance.get("removal")
     return summary
+
+
+def _as_list(value: str | list[str] | None) -> list[str]:
+    return [] if value is None else [value] if isinstance(value, str) else list(value)
 
 
 def _fig1(report: dict) -> dict:

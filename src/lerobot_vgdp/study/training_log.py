@@ -41,12 +41,13 @@ def _printed_step_matches(printed: str, step: int) -> bool:
 
 
 THREADS = re.compile(r"threads=(\d+)")
+COMMIT = re.compile(r"commit=(\S+)")
 
 
-def start_marker(step: int, threads: int | None) -> str:
+def start_marker(step: int, threads: int | None, commit: str) -> str:
     """The line the study writes before it (re)starts a training at ``step`` with ``threads`` threads."""
     stamp = datetime.now().isoformat(sep=" ", timespec="seconds")
-    return f"{START_MARKER} {step} at {stamp}" + ("" if threads is None else f" threads={threads}")
+    return f"{START_MARKER} {step} at {stamp}" + ("" if threads is None else f" threads={threads}") + f" commit={commit}"
 
 
 def _lines(log_path: str | Path) -> list[str]:
@@ -68,18 +69,20 @@ def _timestamp(line: str) -> datetime | None:
 
 
 def training_attempts(log_path: str | Path) -> list[dict[str, float]]:
-    """One dict per (re)start: ``start_step``, ``wall_s`` (between its first and last timestamp), ``threads``."""
+    """One dict per (re)start: ``start_step``, ``wall_s`` (between its first and last timestamp), ``threads`` and
+    ``commit`` (None where the marker predates them)."""
     attempts: list[dict] = []
     for line in _lines(log_path):
         if line.startswith(START_MARKER):
-            threads = THREADS.search(line)
+            threads, commit = THREADS.search(line), COMMIT.search(line)
             attempts.append({"start_step": _marker_step(line), "first": _timestamp(line), "last": None,
-                             "threads": None if threads is None else int(threads[1])})
+                             "threads": None if threads is None else int(threads[1]),
+                             "commit": None if commit is None else commit[1]})
         elif attempts and (stamp := _timestamp(line)) is not None:
             attempts[-1]["first"] = attempts[-1]["first"] or stamp
             attempts[-1]["last"] = stamp
     return [
-        {"start_step": a["start_step"], "threads": a["threads"],
+        {"start_step": a["start_step"], "threads": a["threads"], "commit": a["commit"],
          "wall_s": (a["last"] - a["first"]).total_seconds() if a["first"] and a["last"] else 0.0}
         for a in attempts
     ]
