@@ -246,7 +246,7 @@ class Protocol:
             "command": record["command"],
             "loss_curve": loss_curve(log, self.preset.train.log_freq),
             "hardware": hardware(threads=None),  # threads and commit of each attempt are in "attempts"
-            "commit": sorted({a["commit"] for a in attempts if a["commit"]}) or [project_commit()],
+            "commit": sorted({a["commit"] or "not recorded" for a in attempts}),
             "train_config": json.loads(train_config.read_text()),
         }
         self.result_dir(run).mkdir(parents=True, exist_ok=True)
