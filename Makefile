@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test test-slow bench clean
+.PHONY: setup demo test test-slow lint bench clean
 
 # scripts/find_python.sh finds a Python >= 3.12 itself ($PYTHON, python3.12/3.13/3.14 on PATH, or pyenv's).
 # The stamp is written only after a complete install, so an interrupted setup is redone.
@@ -28,6 +28,9 @@ test: setup
 
 test-slow: setup
 	$(BIN)/python -m pytest -q -m slow
+
+lint: setup
+	$(BIN)/ruff check src tests benchmarks examples
 
 bench: setup
 	$(BIN)/python benchmarks/preprocess.py

@@ -28,7 +28,10 @@ HORIZON, N_OBS, N_ACTION, STATE_DIM = 16, 2, 8, 8
 
 
 def features(size: int) -> tuple[dict, dict]:
-    inputs = {RGB: PolicyFeature(FeatureType.VISUAL, (3, size, size)), STATE: PolicyFeature(FeatureType.STATE, (STATE_DIM,))}
+    inputs = {
+        RGB: PolicyFeature(FeatureType.VISUAL, (3, size, size)),
+        STATE: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
+    }
     return inputs, {"action": PolicyFeature(FeatureType.ACTION, (STATE_DIM,))}
 
 

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import torch
+from policy_speed import UNETS, batch, make_policies, training_step  # the sibling benchmark's policy setup
 
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, look_at_extrinsics
 from lerobot_vgdp.geometry.pointcloud import (
@@ -26,7 +27,6 @@ from lerobot_vgdp.geometry.pointcloud import (
 )
 from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 from lerobot_vgdp.geometry.synthetic import render_tabletop
-from policy_speed import UNETS, batch, make_policies, training_step  # the sibling benchmark's policy setup
 
 DEPTH_KEY = "observation.images.front_depth"
 INTRINSICS = CameraIntrinsics.from_fovy(60.0, 256, 256)

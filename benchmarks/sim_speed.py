@@ -48,7 +48,8 @@ def main() -> None:
     args = parser.parse_args()
     for size in (128, 256):
         print(f"env step + RGB-D render {size}x{size}: {env_steps_per_second(args.task, size, args.steps):.1f} steps/s")
-    print(f"expert demos incl. dataset writing (128x128): {demo_frames_per_second(args.task, args.episodes):.1f} frames/s")
+    frames_per_second = demo_frames_per_second(args.task, args.episodes)
+    print(f"expert demos incl. dataset writing (128x128): {frames_per_second:.1f} frames/s")
 
 
 if __name__ == "__main__":

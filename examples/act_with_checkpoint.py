@@ -36,7 +36,7 @@ def main() -> None:
 
     observation, _ = env.reset(seed=args.seed)
     policy.reset()
-    for step in range(env.spec.max_episode_steps or 200):
+    for step in range(env.spec.max_episode_steps or 200):  # noqa: B007  (printed after the loop)
         batch = env_preprocessor(preprocess_observation(add_batch_dim(observation)))
         with torch.no_grad():
             action = postprocessor(policy.select_action(preprocessor(batch)))

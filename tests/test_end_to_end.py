@@ -15,11 +15,11 @@ import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
+from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
 
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 from lerobot_vgdp.policy.offline import action_errors, dataset_windows
-from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
 
 BIN = Path(sys.executable).parent
 CPU_POLICY = ["--policy.device=cpu", "--policy.push_to_hub=false", "--policy.down_dims=[32,64]",

@@ -26,7 +26,7 @@ def tiny_act_checkpoint(directory: Path) -> Path:
             "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(8,)),
         },
         output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(8,))},
-        normalization_mapping={kind: NormalizationMode.IDENTITY for kind in ("VISUAL", "STATE", "ACTION")},
+        normalization_mapping=dict.fromkeys(("VISUAL", "STATE", "ACTION"), NormalizationMode.IDENTITY),
         pretrained_backbone_weights=None, use_vae=False, chunk_size=4, n_action_steps=4, dim_model=32,
         n_heads=2, dim_feedforward=64, n_encoder_layers=1, n_decoder_layers=1, device="cpu", push_to_hub=False,
     )

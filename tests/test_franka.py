@@ -98,7 +98,7 @@ def test_nan_and_missing_actions_are_refused_and_the_arm_holds(franky):
     np.testing.assert_allclose(arm.motions[-1], HOME_QPOS)  # hold = move to the current pose
     assert arm.joined == 1
     with pytest.raises(UnsafeActionError, match="lacks \\['gripper.pos'\\]"):
-        robot.send_action({name: 0.0 for name in MOTOR_NAMES[:7]})
+        robot.send_action(dict.fromkeys(MOTOR_NAMES[:7], 0.0))
     robot.disconnect()
 
 

@@ -121,9 +121,9 @@ def test_reading_outside_the_calibrated_range_is_a_clear_error(device, monkeypat
 def test_missing_port_and_unplugged_servo_give_clear_errors(tmp_path):
     with pytest.raises(ConnectionError, match="GELLO: no Dynamixel bus answering on port '/dev/does-not-exist'"):
         Gello(GelloConfig(port="/dev/does-not-exist", calibration_dir=tmp_path)).connect()
-    with SimulatedGelloDevice(unplugged_ids=(8,)) as unplugged:
-        with pytest.raises(ConnectionError, match="Missing motor IDs"):
-            Gello(GelloConfig(port=unplugged.port, calibration_dir=tmp_path)).connect()
+    missing = pytest.raises(ConnectionError, match="Missing motor IDs")
+    with SimulatedGelloDevice(unplugged_ids=(8,)) as unplugged, missing:
+        Gello(GelloConfig(port=unplugged.port, calibration_dir=tmp_path)).connect()
 
 
 def test_connect_without_calibration_names_the_calibrate_command(device, tmp_path):

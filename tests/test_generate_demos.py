@@ -36,7 +36,8 @@ def test_level_2_dataset_has_depth_camera_metadata_and_per_frame_extrinsics(tmp_
     # the same seed reproduces episode 0: its camera pose and depth (mm) must match the stored ones
     env = FrankaRGBDEnv(task="stack_cube", level=2, split="iid", image_size=64)
     observation, _ = env.reset(seed=0)
-    np.testing.assert_allclose(frame["observation.front_extrinsics"].numpy(), observation["front_extrinsics"], atol=1e-6)
+    stored_pose = frame["observation.front_extrinsics"].numpy()
+    np.testing.assert_allclose(stored_pose, observation["front_extrinsics"], atol=1e-6)
     depth_mm = observation["front_depth"][..., 0] * 1000.0
     in_range = depth_mm < 2900
     error = np.abs(frame[DEPTH_KEY][0].numpy() - depth_mm)[in_range]

@@ -15,9 +15,9 @@ from lerobot.configs.default import DatasetConfig
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_pre_post_processors
+from tabletop_dataset import write_tabletop_dataset
 
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-from tabletop_dataset import write_tabletop_dataset
 
 REPO_ID = "someone/vgdp_tabletop"
 

@@ -30,13 +30,13 @@ def render_mm(pose: np.ndarray) -> np.ndarray:
 
 
 def make_step(**overrides) -> DepthToPointCloudStep:
-    params = dict(
-        depth_key=DEPTH_KEY,
-        camera_intrinsics=INTRINSICS.to_dict(),
-        camera_extrinsics=POSE_A.tolist(),
-        workspace_bounds=BOUNDS,
-        num_points=128,
-    )
+    params = {
+        "depth_key": DEPTH_KEY,
+        "camera_intrinsics": INTRINSICS.to_dict(),
+        "camera_extrinsics": POSE_A.tolist(),
+        "workspace_bounds": BOUNDS,
+        "num_points": 128,
+    }
     return DepthToPointCloudStep(**{**params, **overrides})
 
 

@@ -4,13 +4,13 @@ import logging
 
 import pytest
 import torch
+from policy_helpers import IDENTITY, RGB_KEY, online_frame, small_config, training_batch
 
 from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
 from lerobot_vgdp.fusion import ComplementarityAwareFusion, sample_modality_dropout
 from lerobot_vgdp.geometry.camera import MissingCameraParamsError
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-from policy_helpers import IDENTITY, RGB_KEY, online_frame, small_config, training_batch
 
 # The paper's Table II encoders and Table V ablations, as config switches on one head.
 VARIANTS = {
@@ -138,8 +138,8 @@ def test_ema_copies_batchnorm_statistics():
     policy = VGDPPolicy(small_config(use_group_norm=False)).train()  # BatchNorm kept, as with pretrained weights
     policy.forward(training_batch(policy.config))
     policy.update()
-    running_means = [(e, m) for (name, e), m in zip(policy.ema_model.named_buffers(), policy.model.buffers())
-                     if name.endswith("running_mean")]
+    pairs = zip(policy.ema_model.named_buffers(), policy.model.buffers(), strict=True)
+    running_means = [(e, m) for (name, e), m in pairs if name.endswith("running_mean")]
     assert running_means and all(torch.equal(e, m) and m.abs().sum() > 0 for e, m in running_means)
 
 

@@ -2,10 +2,10 @@
 
 import pytest
 import torch
+from policy_helpers import small_config, training_batch
 
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 from lerobot_vgdp.policy.reliance import measure_reliance, removal_method
-from policy_helpers import small_config, training_batch
 
 
 def window_of(policy: VGDPPolicy, batch_size: int = 6) -> dict[str, torch.Tensor]:

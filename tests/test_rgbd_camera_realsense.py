@@ -140,7 +140,7 @@ def test_depth_is_aligned_to_colour_and_converted_to_millimetres(realsense):
 def test_colour_intrinsics_are_exposed_in_the_contract_format(realsense):
     camera = _camera()
     with pytest.raises(RuntimeError, match="connect\\(\\) first"):
-        camera.intrinsics
+        _ = camera.intrinsics
     camera.connect()
     info = camera_feature_info(camera.intrinsics, camera.extrinsics)
     assert info["camera_intrinsics"] == {"fx": 390.5, "fy": 391.25, "cx": 4.2, "cy": 2.9, "width": 8, "height": 6}

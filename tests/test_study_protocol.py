@@ -196,6 +196,7 @@ def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
     edited_config.parent.mkdir()
     edited_config.write_text(json.dumps({**json.loads((PRESET_DIR / "../vgdp_cpu.json").read_text()), "steps": 1}))
     dp3 = str(PRESET_DIR / "../dp3_pointcloud_cpu.json")
-    edited = load_preset(write_study(tmp_path, policies={"vgdp": {"config": str(edited_config)}, "dp3": {"config": dp3}}))
+    policies = {"vgdp": {"config": str(edited_config)}, "dp3": {"config": dp3}}
+    edited = load_preset(write_study(tmp_path, policies=policies))
     with pytest.raises(ValueError, match=r"changed: \['policies'\]"):
         Protocol(edited, output, tmp_path / "work", threads=1)._check_study_file()

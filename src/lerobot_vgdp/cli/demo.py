@@ -99,8 +99,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"""
 VGDP demo finished ({settings.task}, level {settings.level}, {settings.steps} CPU training steps)
   checkpoint:           {checkpoint}
-  closed-loop success:  {overall['pc_success']:.1f} % over {overall['n_episodes']} episodes (videos: {eval_dir / 'videos'})
-  offline action MSE:   {errors['trained']:.4f} trained, {errors['untrained']:.4f} untrained, {errors['mean action']:.4f} mean action
+  closed-loop success:  {overall['pc_success']:.1f} % over {overall['n_episodes']} episodes
+                        (videos: {eval_dir / 'videos'})
+  offline action MSE:   {errors['trained']:.4f} trained, {errors['untrained']:.4f} untrained,
+                        {errors['mean action']:.4f} mean action
                         (executed chunks on {OFFLINE_FRAMES} demonstration windows): the trained policy {verdict} both
 A run this short learns the motion but rarely solves the task in closed loop; the README's "Results" section has
 VGDP against DP and DP3 after longer training (vgdp-study --preset cpu).""")

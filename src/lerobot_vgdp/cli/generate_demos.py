@@ -26,8 +26,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
 from lerobot_vgdp.envs.configs import DEPTH_KEY, TASK_NAMES
-from lerobot_vgdp.envs.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.envs.franka_conventions import MOTOR_NAMES
+from lerobot_vgdp.envs.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.envs.scene import WORKSPACE_BOUNDS
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, camera_feature_info, extrinsics_key
 

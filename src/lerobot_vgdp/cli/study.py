@@ -29,11 +29,11 @@ import shlex
 from pathlib import Path
 
 from lerobot_vgdp.envs.configs import LEVELS, SPLITS, TASK_NAMES
-from lerobot_vgdp.study.report import build_report, load_results, load_runs, report_markdown, write_report
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyStepError
-from lerobot_vgdp.study.readme import readme_section, update_readme
 from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
+from lerobot_vgdp.study.readme import readme_section, update_readme
+from lerobot_vgdp.study.report import build_report, load_results, load_runs, report_markdown, write_report
 from lerobot_vgdp.study.runner import StudyCellError, StudyConfig, run_study
 
 
@@ -104,7 +104,8 @@ def _report(output_dir: Path, readme: Path | None = None, preset_name: str | Non
     if readme is not None:
         shown_dir = os.path.relpath(output_dir.resolve(), readme.resolve().parent)
         try:
-            update_readme(readme, readme_section(report, preset_name or _preset_name(output_dir), shown_dir, output_dir))
+            section = readme_section(report, preset_name or _preset_name(output_dir), shown_dir, output_dir)
+            update_readme(readme, section)
         except (OSError, ValueError) as error:
             raise SystemExit(f"--readme {readme}: {error}") from error
         written.append(readme)

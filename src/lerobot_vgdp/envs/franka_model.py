@@ -144,7 +144,9 @@ class FrankaIndices:
 def _check_vector(name: str, vector: np.ndarray) -> np.ndarray:
     vector = np.asarray(vector, dtype=np.float64)
     if vector.shape != (8,):
-        raise ValueError(f"'{name}' must have shape (8,) = 7 joint positions (rad) + gripper width (m), got {vector.shape}.")
+        raise ValueError(
+            f"'{name}' must have shape (8,) = 7 joint positions (rad) + gripper width (m), got {vector.shape}."
+        )
     return vector
 
 

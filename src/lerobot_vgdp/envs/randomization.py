@@ -18,7 +18,16 @@ import mujoco
 import numpy as np
 
 from lerobot_vgdp.envs.configs import LEVELS, SPLITS
-from lerobot_vgdp.envs.scene import CAMERA_NAME, LIGHT_NAME, SURFACES, TABLE_BODY, TABLE_CENTER, CameraPose, TextureStyle, material_name
+from lerobot_vgdp.envs.scene import (
+    CAMERA_NAME,
+    LIGHT_NAME,
+    SURFACES,
+    TABLE_BODY,
+    TABLE_CENTER,
+    CameraPose,
+    TextureStyle,
+    material_name,
+)
 
 FOVY_DEG = 45.0
 NOMINAL_CAMERA = CameraPose(target=(0.4, 0.0, 0.12), distance=1.4, azimuth_deg=25.0, elevation_deg=35.0)
@@ -34,8 +43,10 @@ def _hue_rgb(hue: float, saturation: float, value: float) -> tuple[float, float,
 TEXTURES: tuple[TextureStyle, ...] = tuple(
     TextureStyle(builtin, _hue_rgb(hue, 0.35, 0.85), _hue_rgb(hue + 0.08, 0.5, 0.55))
     for builtin, hue in [
-        *zip(["flat", "checker", "flat", "gradient", "checker", "flat", "gradient", "checker"], np.arange(8) / 8),
-        *zip(["gradient", "checker", "flat", "checker", "gradient", "flat", "checker", "gradient"], np.arange(8) / 8 + 1 / 16),
+        *zip(["flat", "checker", "flat", "gradient", "checker", "flat", "gradient", "checker"], np.arange(8) / 8,
+             strict=True),
+        *zip(["gradient", "checker", "flat", "checker", "gradient", "flat", "checker", "gradient"],
+             np.arange(8) / 8 + 1 / 16, strict=True),
     ]
 )
 TEXTURE_POOLS = {"iid": tuple(range(8)), "ood": tuple(range(8, 16))}
@@ -94,7 +105,7 @@ def sample_variation(level: int, split: str, colored: tuple[str, ...], rng: np.r
     check_level_and_split(level, split)
     if level == 0:
         return SceneVariation(
-            textures=dict(DEFAULT_TEXTURES), tints={surface: (1.0, 1.0, 1.0, 1.0) for surface in SURFACES},
+            textures=dict(DEFAULT_TEXTURES), tints=dict.fromkeys(SURFACES, (1.0, 1.0, 1.0, 1.0)),
             object_hues=None, light_azimuth_deg=30.0, light_intensity=0.6, table_pose=(0.0, 0.0, 0.0),
             camera=NOMINAL_CAMERA,
         )

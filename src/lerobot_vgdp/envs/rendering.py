@@ -9,6 +9,7 @@ from lerobot_vgdp.envs.camera_pose import camera_extrinsics
 from lerobot_vgdp.envs.scene import CAMERA_NAME, RENDER_GEOM_GROUP
 from lerobot_vgdp.geometry.camera import CameraIntrinsics
 
+
 class RgbdCamera:
     """Renders RGB (uint8), depth (float32 metres, z-depth) and segmentation of one named camera.
 

@@ -92,7 +92,8 @@ class CameraIntrinsics:
         """Builds intrinsics from ``{"fx","fy","cx","cy","width","height"}``; the error names a missing/bad key."""
         if not isinstance(params, dict):
             raise ValueError(
-                f"Camera intrinsics must be a dict with keys fx, fy, cx, cy, width, height; got {type(params).__name__}."
+                "Camera intrinsics must be a dict with keys fx, fy, cx, cy, width, height; "
+                f"got {type(params).__name__}."
             )
         values: dict[str, Any] = {}
         for name in ("fx", "fy", "cx", "cy"):

@@ -104,7 +104,8 @@ class DepthToPointCloudStep(ObservationProcessorStep):
             raise ValueError(f"num_points must be a positive integer, got {self.num_points!r}.")
         if not 0 <= self.min_depth_m < self.max_depth_m:
             raise ValueError(
-                f"Need 0 <= min_depth_m < max_depth_m, got min_depth_m={self.min_depth_m}, max_depth_m={self.max_depth_m}."
+                f"Need 0 <= min_depth_m < max_depth_m, got min_depth_m={self.min_depth_m}, "
+                f"max_depth_m={self.max_depth_m}."
             )
         if self.use_color and not self.rgb_key:
             raise ValueError(

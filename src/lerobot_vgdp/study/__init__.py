@@ -8,8 +8,8 @@ JSON. Command line: ``vgdp-study`` (:mod:`lerobot_vgdp.cli.study`).
 
 from lerobot_vgdp.study.report import (
     CellResult,
-    build_report,
     RunRecord,
+    build_report,
     load_results,
     load_runs,
     relative_dispersion,

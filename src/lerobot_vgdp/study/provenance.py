@@ -7,7 +7,6 @@ import shutil
 import subprocess
 from pathlib import Path
 
-
 REPOSITORY = Path(__file__).resolve().parents[3]
 
 

@@ -54,7 +54,7 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
         "committed, so a study can be finished on another machine), then "
         f"`vgdp-study --report-only --preset {preset} --readme README.md`.",
         "",
-        f"- Demonstrations per task × level (scripted expert, IID scenes): "
+        "- Demonstrations per task × level (scripted expert, IID scenes): "
         + ", ".join(f"{e} episodes / {f} frames at {s}×{s}" for e, f, s in datasets),
         f"- Training: {', '.join(map(str, steps))} steps per policy, same demonstrations, seed and budget for every "
         f"variant; {hours:.1f} CPU-hours of training in all",

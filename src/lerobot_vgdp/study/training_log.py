@@ -47,7 +47,8 @@ COMMIT = re.compile(r"commit=(\S+)")
 def start_marker(step: int, threads: int | None, commit: str) -> str:
     """The line the study writes before it (re)starts a training at ``step`` with ``threads`` threads."""
     stamp = datetime.now().isoformat(sep=" ", timespec="seconds")
-    return f"{START_MARKER} {step} at {stamp}" + ("" if threads is None else f" threads={threads}") + f" commit={commit}"
+    threads_text = "" if threads is None else f" threads={threads}"
+    return f"{START_MARKER} {step} at {stamp}{threads_text} commit={commit}"
 
 
 def _lines(log_path: str | Path) -> list[str]:

@@ -27,7 +27,7 @@ class CommandLog:
     def __init__(self, path: Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "a", buffering=1, encoding="utf-8")
+        self._file = open(self.path, "a", buffering=1, encoding="utf-8")  # noqa: SIM115  (open across calls, closed in close())
 
     def write(self, measured: np.ndarray, requested: np.ndarray, sent: np.ndarray) -> None:
         record = {

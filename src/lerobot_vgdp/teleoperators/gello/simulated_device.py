@@ -94,7 +94,7 @@ class SimulatedGelloDevice:
     ):
         self.motion = motion
         self.unplugged_ids = set(unplugged_ids)
-        self.models = {**{motor_id: XL330_M288 for motor_id in range(1, 8)}, 8: XL330_M077}
+        self.models = {**dict.fromkeys(range(1, 8), XL330_M288), 8: XL330_M077}
         self.memory = {motor_id: bytearray(1024) for motor_id in self.models}
         for motor_id, model in self.models.items():
             self._store(motor_id, MODEL_NUMBER_ADDRESS, model, 2)
