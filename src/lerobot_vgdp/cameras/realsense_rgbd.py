@@ -1,6 +1,6 @@
 """Intel RealSense as an RGB-D camera: depth aligned to colour, metric millimetres, colour intrinsics.
 
-What LeRobot's ``RealSenseCamera`` does not do (LEROBOT_NOTES §4) and this one does:
+What LeRobot's ``RealSenseCamera`` does not do and this one does:
 
 - ``rs.align(rs.stream.color)`` re-projects every depth frame into the colour camera, so pixel (v, u) of
   the depth image and of the colour image see the same point, and the colour intrinsics are the depth's;

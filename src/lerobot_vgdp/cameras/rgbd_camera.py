@@ -1,11 +1,11 @@
 """The RGB-D camera interface the Franka robot records from, with the camera parameters the dataset needs.
 
 LeRobot's own ``Camera`` has no notion of intrinsics or extrinsics, and its RealSense camera neither aligns
-depth to colour nor applies the device's depth scale (LEROBOT_NOTES §4). An :class:`RGBDCamera` returns
+depth to colour nor applies the device's depth scale. An :class:`RGBDCamera` returns
 colour and depth *of the same pixels* (depth registered to the colour image), depth as uint16 millimetres
 (what ``lerobot-record`` stores as a native depth feature), and knows its pinhole intrinsics (of the
 returned resolution) and its camera→robot-base transform (OpenCV camera frame), so the robot can write
-them into the dataset's ``meta/info.json`` (SPEC §3).
+them into the dataset's ``meta/info.json`` (the data contract in the README).
 """
 
 import abc

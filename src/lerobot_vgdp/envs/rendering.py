@@ -14,8 +14,8 @@ class RgbdCamera:
     """Renders RGB (uint8), depth (float32 metres, z-depth) and segmentation of one named camera.
 
     Shadows, reflections and multisampling are off and the offscreen buffer is the image size: on a CPU
-    rasteriser these make RGB rendering 10-30x faster (SIM_NOTES §1). The GL context is created at the first
-    render, so an env that never renders (e.g. measuring expert success) never opens one.
+    rasteriser these make RGB rendering 10-30x faster. The GL context is created at the first render, so an env
+    that never renders (e.g. measuring expert success) never opens one.
 
     Args:
         model: Compiled model; its offscreen buffer is resized to the image.

@@ -1,6 +1,6 @@
 """Pinhole camera parameters stored in a LeRobotDataset's ``meta/info.json``.
 
-The depth feature's ``info`` holds, beside LeRobot's ``is_depth_map: true`` (SPEC §3)::
+The depth feature's ``info`` holds, beside LeRobot's ``is_depth_map: true`` (the README's data contract)::
 
     "camera_intrinsics": {"fx": 221.7, "fy": 221.7, "cx": 127.5, "cy": 127.5, "width": 256, "height": 256},
     "camera_extrinsics": [[r00, r01, r02, tx], [r10, r11, r12, ty], [r20, r21, r22, tz], [0, 0, 0, 1]]

@@ -2,7 +2,7 @@
 
 All functions work on one frame in numpy (the step loops over the batch): back-projection with cached pixel
 rays costs < 1 ms per 256x256 frame, and fpsample's bucket FPS (QuickFPS) ≈ 16 ms for 65k → 4096 points
-(PERF_NOTES), ~100x faster than an iterative torch FPS.
+(benchmarks/preprocess.py), ~100x faster than an iterative torch FPS.
 """
 
 import functools

@@ -7,12 +7,12 @@ Why a hook that looks for the dataset in memory (the decision, after reading LeR
   has no way to carry more; the observation processors between them only see ``PolicyFeature``
   (type, shape), and the CLI cannot add a processor step. The dataset is never handed to the robot.
 - The alternatives are worse: patching ``hw_to_dataset_features`` changes LeRobot for every robot in the
-  process; a side file next to the dataset breaks the SPEC §3 contract (params in ``meta/info.json``); a
+  process; a side file next to the dataset breaks the data contract (params in ``meta/info.json``); a
   mandatory ``vgdp-set-camera`` run after every recording is easy to forget.
 - The dataset's ``LeRobotDatasetMetadata`` lives in the same process and records ``robot_type``; its
   ``info`` is the single in-memory source LeRobot writes to ``meta/info.json`` on every ``save_episode``.
 
-So the robot finds the open metadata objects, merges SPEC §3's ``camera_intrinsics`` /
+So the robot finds the open metadata objects, merges the data contract's ``camera_intrinsics`` /
 ``camera_extrinsics`` into the matching ``observation.images.<cam>_depth`` feature's ``info`` (in memory,
 so LeRobot's later writes keep them) and writes ``info.json`` once, atomically. It runs on ``connect()``
 (``lerobot-record`` creates the dataset before connecting the robot) and on ``disconnect()``
