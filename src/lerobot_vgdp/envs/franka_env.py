@@ -19,15 +19,21 @@ import numpy as np
 from lerobot_vgdp.envs import franka_model
 from lerobot_vgdp.envs.expert import ScriptedExpert
 from lerobot_vgdp.envs.randomization import (
-    FOVY_DEG,
-    NOMINAL_CAMERA,
     TEXTURES,
     apply_variation,
     check_level_and_split,
     sample_variation,
 )
 from lerobot_vgdp.envs.rendering import RgbdCamera
-from lerobot_vgdp.envs.scene import TABLE_BODY, add_container, add_free_object, build_arena, show_robot_collision_meshes
+from lerobot_vgdp.envs.scene import (
+    FOVY_DEG,
+    NOMINAL_CAMERA,
+    TABLE_BODY,
+    add_container,
+    add_free_object,
+    build_arena,
+    show_robot_collision_meshes,
+)
 from lerobot_vgdp.envs.tasks import TaskDefinition, get_task
 
 SETTLE_STEPS = 100  # physics steps (0.2 s) that let freshly placed objects come to rest

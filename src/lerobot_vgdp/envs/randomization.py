@@ -21,6 +21,7 @@ from lerobot_vgdp.envs.configs import LEVELS, SPLITS
 from lerobot_vgdp.envs.scene import (
     CAMERA_NAME,
     LIGHT_NAME,
+    NOMINAL_CAMERA,
     SURFACES,
     TABLE_BODY,
     TABLE_CENTER,
@@ -29,8 +30,6 @@ from lerobot_vgdp.envs.scene import (
     material_name,
 )
 
-FOVY_DEG = 45.0
-NOMINAL_CAMERA = CameraPose(target=(0.4, 0.0, 0.12), distance=1.4, azimuth_deg=25.0, elevation_deg=35.0)
 # Level-0 texture of each surface (indices into TEXTURES, all in the IID half).
 DEFAULT_TEXTURES = {"floor": 0, "wall": 1, "table": 2}
 

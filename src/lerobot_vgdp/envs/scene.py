@@ -74,6 +74,11 @@ class CameraPose:
         return position, camera_quaternion_looking_at(position, self.target)
 
 
+# The front camera at level 0 and 1 (level 2 moves it around this pose); its field of view never changes.
+NOMINAL_CAMERA = CameraPose(target=(0.4, 0.0, 0.12), distance=1.4, azimuth_deg=25.0, elevation_deg=35.0)
+FOVY_DEG = 45.0
+
+
 def build_arena(textures: tuple[TextureStyle, ...], camera: CameraPose, fovy_deg: float) -> mujoco.MjSpec:
     """The Franka on a table in front of a wall, lit by one light, seen by the ``front`` camera.
 

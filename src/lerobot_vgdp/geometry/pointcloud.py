@@ -22,6 +22,11 @@ class EmptyPointCloudError(ValueError):
     """No depth pixel survived the validity mask and the workspace crop."""
 
 
+def cloud_channels(use_color: bool) -> int:
+    """Values per point: xyz, and rgb after them when the cloud is coloured."""
+    return 6 if use_color else 3
+
+
 def validate_workspace_bounds(bounds: list[list[float]] | np.ndarray | None) -> np.ndarray | None:
     """``[[xmin, ymin, zmin], [xmax, ymax, zmax]]`` in metres (base frame) → (2, 3) float64 array, or None."""
     if bounds is None:

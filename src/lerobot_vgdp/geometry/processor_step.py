@@ -26,6 +26,7 @@ from lerobot_vgdp.geometry.pointcloud import (
     FPS_BUCKET_HEIGHT,
     FPS_START_INDEX,
     EmptyPointCloudError,
+    cloud_channels,
     depth_to_pointcloud,
     validate_workspace_bounds,
 )
@@ -130,7 +131,7 @@ class DepthToPointCloudStep(ObservationProcessorStep):
     def transform_features(
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
     ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        channels = 6 if self.use_color else 3
+        channels = cloud_channels(self.use_color)
         observation_features = dict(features.get(PipelineFeatureType.OBSERVATION, {}))
         observation_features[self.output_key] = PolicyFeature(
             type=FeatureType.STATE, shape=(self.num_points, channels)
@@ -271,7 +272,7 @@ class DepthToPointCloudStep(ObservationProcessorStep):
         dataset_indices = self._dataset_indices()
         cache = self._frame_cache() if dataset_indices is not None else None
         steps_per_item = math.prod(leading[1:])
-        clouds = np.zeros((len(raw), self.num_points, 6 if self.use_color else 3), dtype=np.float32)
+        clouds = np.zeros((len(raw), self.num_points, cloud_channels(self.use_color)), dtype=np.float32)
         is_valid = np.ones(len(raw), dtype=bool)
         for frame in range(len(raw)):
             frame_rgb = None if rgb is None else rgb[frame]
@@ -337,7 +338,7 @@ class DepthToPointCloudStep(ObservationProcessorStep):
         if not self.use_cache:
             return None
         if self._cache is None:
-            cloud_shape = (self.num_points, 6 if self.use_color else 3)
+            cloud_shape = (self.num_points, cloud_channels(self.use_color))
             self._cache = PointCloudCache(self._cache_parameters(), cloud_shape)
         return self._cache
 

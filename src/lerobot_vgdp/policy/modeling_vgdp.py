@@ -21,6 +21,7 @@ from torch import Tensor, nn
 
 from lerobot_vgdp.diffusion_head import DiffusionHead
 from lerobot_vgdp.fusion import sample_modality_dropout
+from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
 from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
@@ -224,7 +225,7 @@ class VGDPPolicy(PreTrainedPolicy):
             batch[RGB_VALID_KEY] = self._rgb_validity(batch)
         if self.config.uses_pointcloud and POINTCLOUD_KEY not in batch:
             self._report_missing(POINTCLOUD_KEY)
-            channels = 6 if self.config.use_pointcloud_color else 3
+            channels = cloud_channels(self.config.use_pointcloud_color)
             batch[POINTCLOUD_KEY] = torch.zeros(batch_size, self.config.num_points, channels, device=device)
             batch[POINTCLOUD_VALID_KEY] = torch.zeros(batch_size, dtype=torch.bool, device=device)
         return batch

@@ -6,6 +6,7 @@ from torch import Tensor, nn
 
 from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
 from lerobot_vgdp.fusion import ComplementarityAwareFusion, EarlyFusion
+from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, VGDPConfig
 
 EARLY_FUSION_RGB_TILE_DIM = 64
@@ -23,7 +24,7 @@ class ObservationEncoder(nn.Module):
         super().__init__()
         self.config = config
         self.state_encoder = StateEncoder(config.robot_state_feature.shape[0], config.state_feature_dim)
-        point_channels = 6 if config.use_pointcloud_color else 3
+        point_channels = cloud_channels(config.use_pointcloud_color)
         if config.uses_rgb:
             self.image_encoder = ResNetImageEncoder(
                 in_channels=4 if config.encoder == "rgbd" else 3,
