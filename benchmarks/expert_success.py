@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 
-from lerobot_vgdp.envs.franka_env import FrankaRGBDEnv
-from lerobot_vgdp.envs.tasks import TASKS
+from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
+from lerobot_vgdp.sim.tasks import TASKS
 
 CELLS = ((0, "iid"), (1, "iid"), (1, "ood"), (2, "iid"), (2, "ood"))
 

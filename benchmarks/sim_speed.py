@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from lerobot_vgdp.cli.generate_demos import generate_demos
-from lerobot_vgdp.envs.franka_env import FrankaRGBDEnv
+from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 
 
 def env_steps_per_second(task: str, image_size: int, steps: int) -> float:

@@ -8,12 +8,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_vgdp.envs import franka_model
+from lerobot_vgdp.sim import franka_model
 from lerobot_vgdp.envs.configs import TASK_NAMES, VgdpFrankaEnv
-from lerobot_vgdp.envs.franka_env import FrankaRGBDEnv
-from lerobot_vgdp.envs.randomization import CAMERA_OFFSET_POOLS, HUE_POOLS, TABLE_POSE_POOLS, TEXTURE_POOLS
-from lerobot_vgdp.envs.scene import WORKSPACE_BOUNDS
-from lerobot_vgdp.envs.tasks import TASKS
+from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
+from lerobot_vgdp.sim.randomization import CAMERA_OFFSET_POOLS, HUE_POOLS, TABLE_POSE_POOLS, TEXTURE_POOLS
+from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS
+from lerobot_vgdp.sim.tasks import TASKS
 
 IMAGE_SIZE = 64
 
@@ -55,9 +55,9 @@ def test_missing_gymnasium_robotics_names_the_package(monkeypatch):
 def test_plugin_import_is_light_and_headless_env_defaults_to_egl():
     script = (
         "import os, sys\n"
-        "import lerobot_policy_vgdp\n"  # what every LeRobot CLI imports: it must not load MuJoCo
-        "print('mujoco' in sys.modules)\n"
-        "from lerobot_vgdp.envs.franka_env import FrankaRGBDEnv\n"
+        "import lerobot_policy_vgdp\n"  # what every LeRobot CLI imports: it must not load MuJoCo, nor pick its GL
+        "print('mujoco' in sys.modules, os.environ.get('MUJOCO_GL'))\n"
+        "from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv\n"
         "observation, _ = FrankaRGBDEnv(task='close_box', image_size=16).reset(seed=0)\n"
         "assert observation['pixels']['front'].any()\n"
         "print(os.environ['MUJOCO_GL'], 'gymnasium_robotics' in sys.modules)\n"
@@ -66,7 +66,7 @@ def test_plugin_import_is_light_and_headless_env_defaults_to_egl():
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=environment,
                             timeout=120)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert result.stdout.split() == ["False", "egl", "False"]
+    assert result.stdout.split() == ["False", "None", "egl", "False"]
 
 
 def test_task_names_match_the_registry():

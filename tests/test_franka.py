@@ -7,7 +7,7 @@ import types
 import numpy as np
 import pytest
 
-from lerobot_vgdp.envs.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, JOINT_LIMITS, MOTOR_NAMES
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, JOINT_LIMITS, MOTOR_NAMES
 from lerobot_vgdp.robots.franka import FrankaConfig, StaleObservationError, UnsafeActionError
 from lerobot_vgdp.robots.franka.command_log import read_command_log
 from lerobot_vgdp.robots.franka.franka import Franka

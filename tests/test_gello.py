@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from lerobot_vgdp.envs.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS
 from lerobot_vgdp.teleoperators.gello import GelloConfig
 from lerobot_vgdp.teleoperators.gello.gello import Gello, GelloReadingError
 from lerobot_vgdp.teleoperators.gello.simulated_device import (

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_vgdp.envs.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, JOINT_LIMITS
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, JOINT_LIMITS
 from lerobot_vgdp.robots.franka.command_log import read_command_log
 from lerobot_vgdp.teleoperators.gello.simulated_device import SimulatedGelloDevice, gentle_motion, ticks_for_pose
 

@@ -186,7 +186,7 @@ def test_cli_rejects_bad_arguments_naming_them(tmp_path, fake_eval, capsys, argv
 def test_study_imports_neither_the_policy_model_nor_the_simulator():
     code = ("import sys, lerobot_vgdp.cli.study; "
             "print(sorted(m for m in sys.modules if m in {'mujoco', 'lerobot_vgdp.policy.modeling_vgdp', "
-            "'lerobot_vgdp.envs.franka_env', 'lerobot.policies.diffusion.modeling_diffusion'}))")
+            "'lerobot_vgdp.sim.franka_env', 'lerobot.policies.diffusion.modeling_diffusion'}))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert result.stdout.strip() == "[]"
 

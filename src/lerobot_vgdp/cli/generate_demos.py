@@ -26,10 +26,10 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
 from lerobot_vgdp.envs.configs import DEPTH_KEY, TASK_NAMES
-from lerobot_vgdp.envs.franka_conventions import MOTOR_NAMES
-from lerobot_vgdp.envs.franka_env import FrankaRGBDEnv
-from lerobot_vgdp.envs.scene import WORKSPACE_BOUNDS
+from lerobot_vgdp.franka_conventions import MOTOR_NAMES
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, camera_feature_info, extrinsics_key
+from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
+from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS
 
 # Depth range of the encoder: the scene is 0.3-3 m from the camera; 12-bit log quantization then keeps the
 # round-trip error under 1 mm.

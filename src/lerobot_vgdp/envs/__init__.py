@@ -1,15 +1,6 @@
-"""Simulated Franka RGB-D benchmark: MuJoCo scenes, randomization levels, scripted experts, LeRobot env plugin.
+"""The simulated Franka RGB-D benchmark as a LeRobot env plugin: ``vgdp_franka`` (``lerobot-eval --env.type=...``).
 
-Import :mod:`lerobot_vgdp.envs.configs` (light: no MuJoCo) to register the ``vgdp_franka`` env type.
-
-Headless rendering: MuJoCo picks its OpenGL backend once, when ``mujoco`` is first imported, and with
-``MUJOCO_GL`` unset it picks GLFW, which dies without an X display ("DISPLAY environment variable is missing").
-Users run ``lerobot-eval --env.type=vgdp_franka`` on headless machines without knowing that, so importing this
-package (which every ``lerobot_vgdp.envs.*`` import does first, before any module here imports MuJoCo) sets
-``MUJOCO_GL=egl`` when it is unset and there is no ``DISPLAY``. An explicit ``MUJOCO_GL`` is always kept.
+:mod:`lerobot_vgdp.envs.configs` (no MuJoCo) registers the env type, its gym id and its env processor step; the
+simulator itself (scenes, tasks, randomization, experts, the gym env) is :mod:`lerobot_vgdp.sim`, imported only
+when an env is made.
 """
-
-import os
-
-if not os.environ.get("DISPLAY"):
-    os.environ.setdefault("MUJOCO_GL", "egl")

@@ -31,7 +31,7 @@ LEVELS = (0, 1, 2)
 SPLITS = ("iid", "ood")
 
 if GYM_ID not in gym.registry:
-    gym.register(id=GYM_ID, entry_point="lerobot_vgdp.envs.franka_env:FrankaRGBDEnv")
+    gym.register(id=GYM_ID, entry_point="lerobot_vgdp.sim.franka_env:FrankaRGBDEnv")
 
 
 @ProcessorStepRegistry.register("vgdp_env_depth_to_image")

@@ -1,6 +1,6 @@
 """Depth → metric point cloud in the robot base frame → workspace crop → FPS, and the camera parameters.
 
-This package never imports ``lerobot_vgdp.policy`` or ``lerobot_vgdp.envs``; they import it.
+This package never imports ``lerobot_vgdp.policy``, ``lerobot_vgdp.envs`` or ``lerobot_vgdp.sim``; they import it.
 """
 
 from lerobot_vgdp.geometry.cache import PointCloudCache

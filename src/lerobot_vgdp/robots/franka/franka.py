@@ -21,7 +21,7 @@ from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_vgdp.cameras.realsense_rgbd import RealSenseRGBDCamera
-from lerobot_vgdp.envs.franka_conventions import MOTOR_NAMES
+from lerobot_vgdp.franka_conventions import MOTOR_NAMES
 
 from .command_log import CommandLog
 from .config_franka import FrankaConfig

@@ -1,4 +1,5 @@
-"""The simulated Franka: the Panda + hand MuJoCo model (``envs.franka_model``) on a small table scene.
+"""The simulated Franka: the benchmark's arena (the Panda + hand on its table, ``lerobot_vgdp.sim.scene``) with
+the robot config's ``mujoco_rgbd`` cameras, and a block on the table for them to see.
 
 Physics advances with wall-clock time (capped per call), so the simulated arm behaves like the real one
 under LeRobot's loops: a target is reached at the actuators' pace, not instantly.
@@ -6,49 +7,47 @@ under LeRobot's loops: a target is reached at the actuators' pace, not instantly
 
 import time
 
+import lerobot_vgdp.sim  # noqa: F401  (the headless MUJOCO_GL default must be set before MuJoCo is imported)
+
+# isort: split
 import mujoco
 import numpy as np
 
 from lerobot_vgdp.cameras.configs import MujocoRGBDCameraConfig
 from lerobot_vgdp.cameras.mujoco_rgbd import MujocoRGBDCamera, add_camera_to_spec
-from lerobot_vgdp.envs.franka_model import (
+from lerobot_vgdp.sim.franka_model import (
     GRIPPER_MAX_WIDTH,
     HOME_QPOS,
     FrankaIndices,
-    franka_spec,
     read_state,
     set_action,
     set_joint_positions,
 )
+from lerobot_vgdp.sim.randomization import TEXTURES
+from lerobot_vgdp.sim.scene import RENDER_GEOM_GROUP, build_arena, show_robot_collision_meshes
 
 # Never simulate more than this per call: after a long pause the arm must not "teleport" through a backlog.
 MAX_CATCH_UP_S = 0.2
 
 
-def _build_scene(cameras: dict[str, MujocoRGBDCameraConfig]) -> mujoco.MjSpec:
-    spec = franka_spec()
-    # No shadow map and no multisampling: on a headless machine without a GPU (EGL software rendering) they
-    # make a 128x96 RGB-D frame cost ~0.7 s instead of ~60 ms.
-    spec.visual.quality.shadowsize = 0
-    spec.visual.quality.offsamples = 0
-    spec.worldbody.add_light(pos=[0.5, 0.0, 2.0], dir=[0.0, 0.0, -1.0], diffuse=[0.8, 0.8, 0.8])
-    spec.worldbody.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.1], rgba=[0.55, 0.55, 0.5, 1.0]
-    )
+def _build_model(cameras: dict[str, MujocoRGBDCameraConfig]) -> mujoco.MjModel:
+    spec = build_arena(TEXTURES, camera=None)
     spec.worldbody.add_geom(
         name="block", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.5, 0.1, 0.04], size=[0.04, 0.04, 0.04],
-        rgba=[0.8, 0.2, 0.2, 1.0], contype=0, conaffinity=0,
+        rgba=[0.8, 0.2, 0.2, 1.0], contype=0, conaffinity=0, group=RENDER_GEOM_GROUP,
     )
     for name, config in cameras.items():
         add_camera_to_spec(spec, name, config)
-    return spec
+    model = spec.compile()
+    show_robot_collision_meshes(model)
+    return model
 
 
 class MujocoFrankaBackend:
     """Position-controlled simulated arm, starting at the home pose with the gripper open."""
 
     def __init__(self, cameras: dict[str, MujocoRGBDCameraConfig]):
-        self.model = _build_scene(cameras).compile()
+        self.model = _build_model(cameras)
         self.data = mujoco.MjData(self.model)
         self.indices = FrankaIndices.from_model(self.model)
         self.cameras = {name: MujocoRGBDCamera(name, config, self.model, self.data) for name, config in cameras.items()}

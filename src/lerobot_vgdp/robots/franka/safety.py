@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from lerobot_vgdp.envs.franka_conventions import GRIPPER_MAX_WIDTH, JOINT_LIMITS, MOTOR_NAMES
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, JOINT_LIMITS, MOTOR_NAMES
 
 
 class UnsafeActionError(ValueError):

@@ -4,7 +4,7 @@ from dataclasses import dataclass, field
 
 from lerobot.teleoperators.config import TeleoperatorConfig
 
-from lerobot_vgdp.envs.franka_conventions import HOME_QPOS
+from lerobot_vgdp.franka_conventions import HOME_QPOS
 
 
 @TeleoperatorConfig.register_subclass("gello")

@@ -27,7 +27,7 @@ from lerobot.motors.dynamixel import DynamixelMotorsBus
 from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from lerobot_vgdp.envs.franka_conventions import GRIPPER_MAX_WIDTH, JOINT_LIMITS, MOTOR_NAMES
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, JOINT_LIMITS, MOTOR_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 
 from .config_gello import GelloConfig

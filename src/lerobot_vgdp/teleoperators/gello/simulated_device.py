@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 
-from lerobot_vgdp.envs.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS
 
 HEADER = bytes([0xFF, 0xFF, 0xFD, 0x00])
 BROADCAST_ID = 0xFE

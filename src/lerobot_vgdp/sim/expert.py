@@ -6,8 +6,8 @@ The expert outputs exactly the env's action (7 absolute joint targets + gripper 
 import mujoco
 import numpy as np
 
-from lerobot_vgdp.envs.franka_model import HOME_QPOS, JOINT_LIMITS, FrankaIndices
-from lerobot_vgdp.envs.tasks import Waypoint
+from lerobot_vgdp.sim.franka_model import HOME_QPOS, JOINT_LIMITS, FrankaIndices
+from lerobot_vgdp.sim.tasks import Waypoint
 
 # Hand orientation at yaw 0: fingers pointing down, opening along the world y axis (as at HOME_QPOS).
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])

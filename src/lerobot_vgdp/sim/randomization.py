@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from lerobot_vgdp.envs.configs import LEVELS, SPLITS
-from lerobot_vgdp.envs.scene import (
+from lerobot_vgdp.sim.scene import (
     CAMERA_NAME,
     LIGHT_NAME,
     NOMINAL_CAMERA,

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from lerobot_vgdp.envs.franka_model import GRIPPER_MAX_WIDTH, ROBOT_BODY_PREFIX
-from lerobot_vgdp.envs.scene import ContainerSpec, ObjectSpec
+from lerobot_vgdp.sim.franka_model import GRIPPER_MAX_WIDTH, ROBOT_BODY_PREFIX
+from lerobot_vgdp.sim.scene import ContainerSpec, ObjectSpec
 
 # The end-effector site sits in the middle of the finger pads; the fingertips reach this far below it.
 FINGERTIP_BELOW_SITE = 0.05

@@ -16,16 +16,16 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from lerobot_vgdp.envs import franka_model
-from lerobot_vgdp.envs.expert import ScriptedExpert
-from lerobot_vgdp.envs.randomization import (
+from lerobot_vgdp.sim import franka_model
+from lerobot_vgdp.sim.expert import ScriptedExpert
+from lerobot_vgdp.sim.randomization import (
     TEXTURES,
     apply_variation,
     check_level_and_split,
     sample_variation,
 )
-from lerobot_vgdp.envs.rendering import RgbdCamera
-from lerobot_vgdp.envs.scene import (
+from lerobot_vgdp.sim.rendering import MujocoRgbdRenderer
+from lerobot_vgdp.sim.scene import (
     FOVY_DEG,
     NOMINAL_CAMERA,
     TABLE_BODY,
@@ -34,7 +34,7 @@ from lerobot_vgdp.envs.scene import (
     build_arena,
     show_robot_collision_meshes,
 )
-from lerobot_vgdp.envs.tasks import TaskDefinition, get_task
+from lerobot_vgdp.sim.tasks import TaskDefinition, get_task
 
 SETTLE_STEPS = 100  # physics steps (0.2 s) that let freshly placed objects come to rest
 MAX_PLACEMENT_TRIES = 200
@@ -55,7 +55,7 @@ class FrankaRGBDEnv(gym.Env):
     """Franka Panda + hand on a table, one RGB-D ``front`` camera, one task, one randomization level/split.
 
     Args:
-        task: Task name (see ``lerobot_vgdp.envs.tasks.TASKS``).
+        task: Task name (see ``lerobot_vgdp.sim.tasks.TASKS``).
         level: Randomization level 0, 1 or 2.
         split: ``"iid"`` or ``"ood"`` scene pools.
         image_size: Square image side in pixels.
@@ -86,7 +86,7 @@ class FrankaRGBDEnv(gym.Env):
         self.data = mujoco.MjData(self.model)
         self.indices = franka_model.FrankaIndices.from_model(self.model)
         self.substeps = max(1, round(1.0 / (fps * self.model.opt.timestep)))
-        self.camera = RgbdCamera(self.model, image_size)
+        self.camera = MujocoRgbdRenderer(self.model, image_size, image_size)
         self.colored = tuple(item.name for item in (*self.task.objects, *self.task.containers))
         self._define_spaces()
         self._rgb = np.zeros((image_size, image_size, 3), dtype=np.uint8)

@@ -1,7 +1,7 @@
 """The Franka's joint/gripper conventions, shared by the simulated env, the MuJoCo and real robot backends and GELLO.
 
 Pure numpy on purpose: the robot and teleoperator configs need these numbers at ``import lerobot_policy_vgdp``
-(which every LeRobot CLI does), and importing :mod:`lerobot_vgdp.envs.franka_model` would load MuJoCo there.
+(which every LeRobot CLI does), and importing :mod:`lerobot_vgdp.sim.franka_model` would load MuJoCo there.
 
 - state ``observation.state`` (8): 7 joint positions (rad) + gripper opening width (m, 0 closed … 0.08 open);
 - action (8): 7 absolute joint-position targets (rad) + gripper target width (m).

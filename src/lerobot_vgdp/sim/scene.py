@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from lerobot_vgdp.envs.camera_pose import camera_quaternion_looking_at
-from lerobot_vgdp.envs.franka_model import ROBOT_BODY_PREFIX, franka_spec
+from lerobot_vgdp.sim.camera_pose import camera_quaternion_looking_at
+from lerobot_vgdp.sim.franka_model import ROBOT_BODY_PREFIX, franka_spec
 
 RENDER_GEOM_GROUP = 3
 TABLE_BODY = "table"
@@ -79,8 +79,10 @@ NOMINAL_CAMERA = CameraPose(target=(0.4, 0.0, 0.12), distance=1.4, azimuth_deg=2
 FOVY_DEG = 45.0
 
 
-def build_arena(textures: tuple[TextureStyle, ...], camera: CameraPose, fovy_deg: float) -> mujoco.MjSpec:
-    """The Franka on a table in front of a wall, lit by one light, seen by the ``front`` camera.
+def build_arena(textures: tuple[TextureStyle, ...], camera: CameraPose | None = NOMINAL_CAMERA,
+                fovy_deg: float = FOVY_DEG) -> mujoco.MjSpec:
+    """The Franka on a table in front of a wall, lit by one light, seen by the ``front`` camera (None: no camera;
+    the robot's MuJoCo backend adds its own).
 
     One material per (surface, texture) pair exists so that randomization can retexture a surface by switching
     ``model.geom_matid`` alone (the renderer's GL context already holds every material and texture).
@@ -119,8 +121,9 @@ def build_arena(textures: tuple[TextureStyle, ...], camera: CameraPose, fovy_deg
         pos=[0, 0, -TABLE_THICKNESS / 2], material=material_name("table", 0), group=RENDER_GEOM_GROUP,
     )
     world.add_light(name=LIGHT_NAME, pos=[0.5, 0.3, 2.0], dir=[0, 0, -1], diffuse=[0.6, 0.6, 0.6], castshadow=False)
-    position, quaternion = camera.position_and_quaternion()
-    world.add_camera(name=CAMERA_NAME, pos=position, quat=quaternion, fovy=fovy_deg)
+    if camera is not None:
+        position, quaternion = camera.position_and_quaternion()
+        world.add_camera(name=CAMERA_NAME, pos=position, quat=quaternion, fovy=fovy_deg)
     return spec
 
 

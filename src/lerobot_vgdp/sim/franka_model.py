@@ -4,7 +4,7 @@ The kinematics, meshes and position actuators come from gymnasium-robotics' kitc
 Panda + Franka-hand MJCF that ships in a pip package). The robot base ``panda0_link0`` sits at the world origin,
 so world coordinates ARE robot-base coordinates in every scene built on :func:`franka_spec`.
 
-State and action follow :mod:`lerobot_vgdp.envs.franka_conventions` (re-exported here), identical on the real robot.
+State and action follow :mod:`lerobot_vgdp.franka_conventions` (re-exported here), identical on the real robot.
 """
 
 import functools
@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from lerobot_vgdp.envs.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, JOINT_LIMITS, MOTOR_NAMES
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, JOINT_LIMITS, MOTOR_NAMES
 
 __all__ = ["GRIPPER_MAX_WIDTH", "HOME_QPOS", "JOINT_LIMITS", "MOTOR_NAMES", "FrankaIndices", "franka_assets_dir",
            "franka_spec", "read_state", "set_action", "set_joint_positions"]
