@@ -33,11 +33,11 @@ def run_cli(command: str, *args: str, timeout: int = 600) -> subprocess.Complete
     return result
 
 
-def train(dataset_root: Path, repo_id: str, output_dir: Path, steps: int) -> Path:
+def train(dataset_root: Path, repo_id: str, output_dir: Path, steps: int, extra: tuple[str, ...] = ()) -> Path:
     run_cli(
         "lerobot-train", "--policy.type=vgdp", *CPU_POLICY, f"--dataset.repo_id={repo_id}",
         f"--dataset.root={dataset_root}", f"--steps={steps}", "--batch_size=4", "--num_workers=0",
-        f"--save_freq={steps}", "--log_freq=1", f"--output_dir={output_dir}",
+        f"--save_freq={steps}", "--log_freq=1", f"--output_dir={output_dir}", *extra,
     )
     return output_dir / "checkpoints" / "last" / "pretrained_model"
 
@@ -79,6 +79,47 @@ def test_lerobot_train_then_from_pretrained_acts(tmp_path):
     expected = ((mean - windows.actions).pow(2).mean(-1) * windows.valid).sum() / windows.valid.sum()
     assert errors["mean action"] == pytest.approx(expected.item(), rel=1e-4)
     assert errors["trained"] != errors["untrained"] and all(v >= 0 for v in errors.values())
+
+
+def as_saved_before_the_depth_and_shape_steps(checkpoint: Path) -> None:
+    """Rewrites a checkpoint into the layout of an older release: no depth → metres step (the cloud step
+    converted mm itself), no shape-check step, and a config.json without the newer fields."""
+    config = json.loads((checkpoint / "config.json").read_text())
+    for newer in ("prediction_type", "allow_depth_resize"):
+        del config[newer]
+    (checkpoint / "config.json").write_text(json.dumps(config))
+    pipeline = json.loads((checkpoint / "policy_preprocessor.json").read_text())
+    pipeline["steps"] = [s for s in pipeline["steps"]
+                         if s.get("registry_name") not in ("vgdp_depth_to_metres", "vgdp_check_input_shapes")]
+    cloud = next(s for s in pipeline["steps"] if s.get("registry_name") == "vgdp_depth_to_pointcloud")
+    cloud["config"]["depth_unit"] = "mm"
+    del cloud["config"]["allow_resize"]
+    (checkpoint / "policy_preprocessor.json").write_text(json.dumps(pipeline))
+
+
+def test_checkpoint_of_the_older_layout_still_loads_and_acts(tmp_path):
+    write_tabletop_dataset(tmp_path / "data", episodes=1, frames=8, size=32)
+    checkpoint = train(tmp_path / "data", "local/vgdp_tabletop", tmp_path / "run", steps=1)
+    frame = LeRobotDataset("local/vgdp_tabletop", root=tmp_path / "data")[3]
+    observation = {k: v for k, v in frame.items() if k.startswith("observation.")}
+
+    def act() -> torch.Tensor:
+        policy = VGDPPolicy.from_pretrained(checkpoint)
+        preprocessor, postprocessor = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
+        torch.manual_seed(0)
+        return postprocessor(policy.select_action(preprocessor(dict(observation))))
+
+    current = act()
+    as_saved_before_the_depth_and_shape_steps(checkpoint)
+    torch.testing.assert_close(act(), current)  # the same cloud, the same action
+
+
+def test_rgbd_baseline_needs_no_point_in_the_crop_box(tmp_path):
+    write_tabletop_dataset(tmp_path / "data", episodes=1, frames=8, size=32)
+    checkpoint = train(tmp_path / "data", "local/vgdp_tabletop", tmp_path / "run", steps=2,
+                       extra=["--policy.encoder=rgbd", "--policy.workspace_bounds=[[5,5,5],[6,6,6]]"])
+    steps = [s.get("registry_name") for s in json.loads((checkpoint / "policy_preprocessor.json").read_text())["steps"]]
+    assert "vgdp_depth_to_metres" in steps and "vgdp_depth_to_pointcloud" not in steps
 
 
 @pytest.mark.slow

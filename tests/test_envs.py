@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_vgdp.sim import franka_model
 from lerobot_vgdp.envs.configs import TASK_NAMES, VgdpFrankaEnv
+from lerobot_vgdp.sim import franka_model
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.sim.randomization import CAMERA_OFFSET_POOLS, HUE_POOLS, TABLE_POSE_POOLS, TEXTURE_POOLS
 from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS

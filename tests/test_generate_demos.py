@@ -8,9 +8,9 @@ import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_vgdp.cli.generate_demos import generate_demos, main
+from lerobot_vgdp.geometry.camera import CameraIntrinsics
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS
-from lerobot_vgdp.geometry.camera import CameraIntrinsics
 
 DEPTH_KEY = "observation.images.front_depth"
 

@@ -11,8 +11,9 @@ from lerobot.processor import DataProcessorPipeline
 
 from lerobot_vgdp.geometry import processor_step
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, look_at_extrinsics
+from lerobot_vgdp.geometry.depth import MissingObservationError
 from lerobot_vgdp.geometry.pointcloud import EmptyPointCloudError
-from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep, MissingObservationError
+from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 from lerobot_vgdp.geometry.synthetic import render_tabletop
 
 DEPTH_KEY = "observation.images.front_depth"
@@ -320,3 +321,20 @@ def test_real_dataset_batch_with_per_episode_camera_pose(tmp_path, monkeypatch):
     assert out["observation.pointcloud_is_valid"].all()
     assert on_scene_surfaces(out["observation.pointcloud"])
     assert len(list((tmp_path / "cache").rglob("*.npy"))) == 2  # 8 frames, but only two distinct images+poses
+
+
+def test_env_depth_reaches_every_checkpoint_as_integer_millimetres():
+    from lerobot_vgdp.envs.configs import EnvDepthToImageStep
+    from lerobot_vgdp.geometry.depth import DepthToMetresStep
+
+    depth_m = np.full((1, 4, 4, 1), 0.8, np.float32)
+    depth_m[0, 0, 0, 0] = np.inf  # a pixel that hit nothing
+    env_depth = EnvDepthToImageStep().observation({"observation.front_depth": depth_m})[DEPTH_KEY]
+    assert env_depth.dtype == torch.int32 and env_depth.shape == (1, 1, 4, 4)
+    assert env_depth[0, 0, 1, 1] == 800 and env_depth[0, 0, 0, 0] == 0
+    for float_unit in ("mm", "m"):  # whatever float unit a checkpoint was trained with, integers are mm
+        metres = DepthToMetresStep(depth_key=DEPTH_KEY, depth_unit=float_unit).observation({DEPTH_KEY: env_depth})
+        assert metres[DEPTH_KEY].dtype == torch.float32
+        assert metres[DEPTH_KEY][0, 0, 1, 1].item() == pytest.approx(0.8) and metres[DEPTH_KEY][0, 0, 0, 0] == 0.0
+    metres_env = EnvDepthToImageStep(output_unit="m").observation({"observation.front_depth": depth_m})[DEPTH_KEY]
+    assert metres_env.dtype == torch.float32 and metres_env[0, 0, 1, 1].item() == pytest.approx(0.8)

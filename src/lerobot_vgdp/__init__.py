@@ -3,8 +3,8 @@
 Importing this package registers everything LeRobot's stock commands look up by name:
 
 - the policy config ``vgdp`` (``lerobot-train --policy.type=vgdp``),
-- the processor steps ``vgdp_depth_to_pointcloud`` and ``vgdp_check_input_shapes`` (rebuilt from
-  ``policy_preprocessor.json``),
+- the processor steps ``vgdp_depth_to_metres``, ``vgdp_depth_to_pointcloud`` and ``vgdp_check_input_shapes``
+  (rebuilt from ``policy_preprocessor.json``),
 - the simulated Franka RGB-D env ``vgdp_franka`` (``lerobot-eval --env.type=vgdp_franka``),
 - the Franka robot and the GELLO teleoperator (``lerobot-record/-replay/-teleoperate/-rollout``).
 
@@ -15,6 +15,7 @@ pyrealsense2, franky) are imported lazily by the modules that need them.
 
 from lerobot_vgdp.cameras import configs as _camera_configs  # noqa: F401  (mujoco_rgbd, realsense_rgbd)
 from lerobot_vgdp.envs import configs as _env_configs  # noqa: F401  (vgdp_franka + its env processor step)
+from lerobot_vgdp.geometry import depth as _depth_step  # noqa: F401  (vgdp_depth_to_metres)
 from lerobot_vgdp.geometry import processor_step as _processor_step  # noqa: F401  (vgdp_depth_to_pointcloud)
 from lerobot_vgdp.policy import input_check as _input_check  # noqa: F401  (vgdp_check_input_shapes)
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig

@@ -1,7 +1,9 @@
 """RGB-D cameras with intrinsics/extrinsics for the Franka robot (simulated in MuJoCo, Intel RealSense)."""
 
+from lerobot_vgdp.geometry.depth import depth_to_millimetres
+
 from .configs import MujocoRGBDCameraConfig, RealSenseRGBDCameraConfig
-from .rgbd_camera import CameraFrameError, RGBDCamera, RGBDFrame, depth_to_millimetres
+from .rgbd_camera import CameraFrameError, RGBDCamera, RGBDFrame
 
 __all__ = [
     "CameraFrameError",

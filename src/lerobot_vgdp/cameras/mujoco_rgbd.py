@@ -13,11 +13,12 @@ import mujoco
 import numpy as np
 
 from lerobot_vgdp.geometry.camera import CameraIntrinsics
+from lerobot_vgdp.geometry.depth import depth_to_millimetres
 from lerobot_vgdp.sim.camera_pose import camera_quaternion_looking_at
 from lerobot_vgdp.sim.rendering import MujocoRgbdRenderer
 
 from .configs import MujocoRGBDCameraConfig
-from .rgbd_camera import RGBDCamera, RGBDFrame, depth_to_millimetres
+from .rgbd_camera import RGBDCamera, RGBDFrame
 
 
 def add_camera_to_spec(spec: mujoco.MjSpec, name: str, config: MujocoRGBDCameraConfig) -> None:
@@ -62,7 +63,7 @@ class MujocoRGBDCamera(RGBDCamera):
 
     def read(self) -> RGBDFrame:
         color, depth_m = self._renderer.render_rgbd(self._data, mask_far_plane=True)
-        return self._check_frame(np.ascontiguousarray(color), depth_to_millimetres(depth_m, 1.0))
+        return self._check_frame(np.ascontiguousarray(color), depth_to_millimetres(depth_m, 1.0)[..., None])
 
     def disconnect(self) -> None:
         self._renderer.close()

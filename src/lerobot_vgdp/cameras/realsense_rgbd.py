@@ -15,9 +15,10 @@ Lens distortion is not corrected: D4xx colour streams report (near-)zero distort
 import numpy as np
 
 from lerobot_vgdp.geometry.camera import CameraIntrinsics
+from lerobot_vgdp.geometry.depth import depth_to_millimetres
 
 from .configs import RealSenseRGBDCameraConfig
-from .rgbd_camera import CameraFrameError, RGBDCamera, RGBDFrame, depth_to_millimetres, load_extrinsics
+from .rgbd_camera import CameraFrameError, RGBDCamera, RGBDFrame, load_extrinsics
 
 INSTALL_HINT = "pip install 'lerobot_policy_vgdp[real]'  (installs pyrealsense2 and franky-control)"
 
@@ -126,7 +127,7 @@ class RealSenseRGBDCamera(RGBDCamera):
         if not color_frame or not depth_frame:
             raise CameraFrameError(f"Camera '{self.name}': the frame set lacks its colour or depth frame (dropped).")
         color = np.asanyarray(color_frame.get_data())
-        depth_mm = depth_to_millimetres(np.asanyarray(depth_frame.get_data()), self._depth_scale)
+        depth_mm = depth_to_millimetres(np.asanyarray(depth_frame.get_data()), self._depth_scale)[..., None]
         return self._check_frame(np.ascontiguousarray(color), depth_mm)
 
     def disconnect(self) -> None:

@@ -19,7 +19,6 @@ import numpy as np
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, validate_extrinsics
 
 # uint16 millimetres hold up to 65.535 m; depth beyond this (or invalid) is stored as 0 = "no depth".
-MAX_DEPTH_MM = np.iinfo(np.uint16).max
 
 
 class CameraFrameError(RuntimeError):
@@ -39,19 +38,6 @@ class RGBDFrame:
     color: np.ndarray
     depth_mm: np.ndarray
     timestamp: float
-
-
-def depth_to_millimetres(depth: np.ndarray, metres_per_unit: float) -> np.ndarray:
-    """Converts a raw depth image (any unit, ``metres_per_unit`` per count) to (H, W, 1) uint16 mm.
-
-    Non-finite, non-positive and unrepresentable (> 65.535 m) depths become 0, LeRobot's "no depth".
-    """
-    if not (np.isfinite(metres_per_unit) and metres_per_unit > 0):
-        raise ValueError(f"Depth scale must be a positive number of metres per unit, got {metres_per_unit!r}.")
-    millimetres = np.asarray(depth, dtype=np.float64) * (metres_per_unit * 1000.0)
-    valid = np.isfinite(millimetres) & (millimetres > 0) & (millimetres <= MAX_DEPTH_MM)
-    converted = np.where(valid, np.rint(np.where(valid, millimetres, 0.0)), 0.0).astype(np.uint16)
-    return converted.reshape(*converted.shape[:2], 1)
 
 
 def load_extrinsics(extrinsics: list[list[float]] | None, extrinsics_path: Path | None, camera: str) -> np.ndarray:

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
@@ -18,6 +19,7 @@ from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline,
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_vgdp.geometry.camera import extrinsics_key
+from lerobot_vgdp.geometry.depth import depth_to_millimetres
 
 GYM_ID = "vgdp/FrankaRGBD-v0"
 CAMERA = "front"
@@ -37,15 +39,16 @@ if GYM_ID not in gym.registry:
 @ProcessorStepRegistry.register("vgdp_env_depth_to_image")
 @dataclass
 class EnvDepthToImageStep(ObservationProcessorStep):
-    """Move the env's metric depth to the dataset's depth key, layout and unit.
+    """Move the env's metric depth to the dataset's depth key and layout, in a depth camera's unit.
 
-    ``observation.<cam>_depth`` (B, H, W, 1) float metres → ``observation.images.<cam>_depth`` (B, 1, H, W) float32
-    in ``output_unit`` (LeRobotDataset returns depth in mm by default), so env frames reach the policy exactly
-    as dataset frames do.
+    ``observation.<cam>_depth`` (B, H, W, 1) float metres → ``observation.images.<cam>_depth`` (B, 1, H, W): with
+    ``output_unit="mm"`` (default) integer millimetres, what an RGB-D camera delivers and what every checkpoint
+    reads the same way whatever float unit it was trained with (``lerobot_vgdp.geometry.depth``); with ``"m"``
+    float32 metres.
 
     Args:
         camera: Camera name.
-        output_unit: ``"mm"`` or ``"m"``, the dataset's ``depth_output_unit``.
+        output_unit: ``"mm"`` (integer) or ``"m"`` (float).
     """
 
     camera: str = CAMERA
@@ -62,8 +65,10 @@ class EnvDepthToImageStep(ObservationProcessorStep):
         depth = torch.as_tensor(observation.pop(source), dtype=torch.float32)
         if depth.dim() == 3:  # a single unbatched frame
             depth = depth.unsqueeze(0)
-        scale = 1000.0 if self.output_unit == "mm" else 1.0
-        observation[f"{OBS_IMAGES}.{self.camera}_depth"] = depth.permute(0, 3, 1, 2).contiguous() * scale
+        depth = depth.permute(0, 3, 1, 2).contiguous()
+        if self.output_unit == "mm":  # int32: torch's uint16 lacks most ops; integer depth means mm either way
+            depth = torch.from_numpy(depth_to_millimetres(depth.numpy(), metres_per_unit=1.0).astype(np.int32))
+        observation[f"{OBS_IMAGES}.{self.camera}_depth"] = depth
         return observation
 
     def get_config(self) -> dict[str, Any]:

@@ -15,8 +15,9 @@ from lerobot_vgdp.geometry.camera import (
     validate_extrinsics,
     write_camera_params,
 )
+from lerobot_vgdp.geometry.depth import DepthToMetresStep, MissingObservationError
 from lerobot_vgdp.geometry.pointcloud import EmptyPointCloudError, depth_to_pointcloud
-from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep, MissingObservationError
+from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 
 __all__ = [
     "CameraIntrinsics",
@@ -24,6 +25,7 @@ __all__ = [
     "EmptyPointCloudError",
     "MissingCameraParamsError",
     "MissingObservationError",
+    "DepthToMetresStep",
     "PointCloudCache",
     "camera_feature_info",
     "camera_name",

@@ -22,6 +22,14 @@ from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry, T
 
 from lerobot_vgdp.geometry.cache import PointCloudCache, frame_digest
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, check_resolution, extrinsics_key, validate_extrinsics
+from lerobot_vgdp.geometry.depth import (
+    MissingObservationError,
+    check_depth_unit,
+    check_depth_unit_name,
+    depth_frames,
+    depth_tensor,
+    to_metres,
+)
 from lerobot_vgdp.geometry.pointcloud import (
     FPS_BUCKET_HEIGHT,
     FPS_START_INDEX,
@@ -32,19 +40,6 @@ from lerobot_vgdp.geometry.pointcloud import (
 )
 
 STEP_REGISTRY_NAME = "vgdp_depth_to_pointcloud"
-DEPTH_UNIT_SCALE = {"mm": 1e-3, "m": 1.0}
-# Unit sanity thresholds: a tabletop scene in mm has values far above 20; in metres its median is far below 50.
-MM_LOOKS_LIKE_METRES_BELOW = 20.0
-METRES_LOOK_LIKE_MM_ABOVE = 50.0
-# The unit check looks at about this many pixels of a batch, so it stays cheap on (B=64, T=2) batches.
-UNIT_CHECK_SAMPLES = 1 << 16
-
-
-class MissingObservationError(KeyError):
-    """An observation key the step needs is absent."""
-
-    def __str__(self) -> str:  # KeyError would print the repr of the message
-        return str(self.args[0])
 
 
 @ProcessorStepRegistry.register(name=STEP_REGISTRY_NAME)
@@ -97,10 +92,7 @@ class DepthToPointCloudStep(ObservationProcessorStep):
     _reported_resize: bool = field(default=False, init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        if self.depth_unit not in DEPTH_UNIT_SCALE:
-            raise ValueError(
-                f"depth_unit must be one of {sorted(DEPTH_UNIT_SCALE)}, got {self.depth_unit!r}."
-            )
+        check_depth_unit_name(self.depth_unit)
         if isinstance(self.num_points, bool) or not isinstance(self.num_points, int) or self.num_points < 1:
             raise ValueError(f"num_points must be a positive integer, got {self.num_points!r}.")
         if not 0 <= self.min_depth_m < self.max_depth_m:
@@ -139,14 +131,13 @@ class DepthToPointCloudStep(ObservationProcessorStep):
         return {**features, PipelineFeatureType.OBSERVATION: observation_features}
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
-        depth = self._depth_tensor(observation)
+        depth = depth_tensor(observation, self.depth_key, "DepthToPointCloudStep")
         leading, (height, width) = depth.shape[:-3], depth.shape[-2:]
         # Everything runs in numpy on the CPU: the clouds are computed there anyway, and torch's CPU kernels
         # for these element-wise masks were 4x slower (measured 257 vs 63 ms for a (64, 2) batch of 256x256).
-        frames = depth.detach().reshape(-1, height, width)
-        raw = (frames.float() if frames.dtype == torch.bfloat16 else frames).cpu().numpy()
-        self._check_depth_unit(raw)
-        metres = self._metric_depth(raw)
+        raw = depth_frames(depth)
+        check_depth_unit(raw, self.depth_unit, self.depth_key)
+        metres = to_metres(raw, self.depth_unit, self.min_depth_m, self.max_depth_m)
         extrinsics = self._frame_extrinsics(observation, leading)
         rgb = self._rgb_frames(observation, leading, height, width)
         clouds, is_valid = self._clouds(raw, metres, extrinsics, rgb, leading)
@@ -156,53 +147,6 @@ class DepthToPointCloudStep(ObservationProcessorStep):
         observation[self.valid_key] = torch.from_numpy(is_valid).reshape(leading).to(depth.device)
         observation[self.depth_key] = torch.from_numpy(metres).reshape(depth.shape).to(depth.device)
         return observation
-
-    def _depth_tensor(self, observation: dict[str, Any]) -> torch.Tensor:
-        if self.depth_key not in observation:
-            raise MissingObservationError(
-                f"DepthToPointCloudStep: observation has no depth key {self.depth_key!r}; keys present: "
-                f"{sorted(observation)}. Set the step's depth_key to the dataset's depth feature."
-            )
-        depth = observation[self.depth_key]
-        if not isinstance(depth, torch.Tensor):
-            raise TypeError(f"{self.depth_key!r} must be a torch.Tensor, got {type(depth).__name__}.")
-        if depth.ndim not in (4, 5) or depth.shape[-3] != 1:
-            raise ValueError(
-                f"{self.depth_key!r} must have shape (B, 1, H, W) or (B, T, 1, H, W); got {tuple(depth.shape)}."
-            )
-        if depth.dtype == torch.bool or depth.is_complex():
-            raise TypeError(f"{self.depth_key!r} must be an integer (mm) or float tensor, got {depth.dtype}.")
-        return depth
-
-    def _check_depth_unit(self, frames: np.ndarray) -> None:
-        """Catches the classic mix-up of a metres dataset read as mm (or the reverse) with a clear message."""
-        if not np.issubdtype(frames.dtype, np.floating):
-            return
-        stride = max(1, math.ceil(frames.size / UNIT_CHECK_SAMPLES))
-        sample = frames.reshape(-1)[::stride]
-        sample = sample[np.isfinite(sample) & (sample > 0)]
-        if sample.size == 0:
-            return
-        hint = "Set --policy.depth_unit and --dataset.depth_output_unit to the same unit."
-        if self.depth_unit == "mm" and sample.max() < MM_LOOKS_LIKE_METRES_BELOW:
-            raise ValueError(
-                f"{self.depth_key!r} is declared in mm (depth_unit='mm') but its largest value is "
-                f"{sample.max():.3f}: it looks like metres. {hint}"
-            )
-        if self.depth_unit == "m" and np.median(sample) > METRES_LOOK_LIKE_MM_ABOVE:
-            raise ValueError(
-                f"{self.depth_key!r} is declared in metres (depth_unit='m') but its median is "
-                f"{np.median(sample):.1f}: it looks like mm. {hint}"
-            )
-
-    def _metric_depth(self, frames: np.ndarray) -> np.ndarray:
-        """Float32 metres, invalid pixels (0, NaN, inf, out of range) set to 0."""
-        is_float = np.issubdtype(frames.dtype, np.floating)
-        scale = np.float32(DEPTH_UNIT_SCALE[self.depth_unit] if is_float else DEPTH_UNIT_SCALE["mm"])
-        metres = np.multiply(frames, scale, dtype=np.float32)
-        # NaN fails both comparisons and inf fails the upper one, so no separate isfinite pass is needed.
-        metres[~((metres >= self.min_depth_m) & (metres <= self.max_depth_m))] = 0.0
-        return metres
 
     def _frame_extrinsics(self, observation: dict[str, Any], leading: torch.Size) -> np.ndarray:
         """(F, 4, 4) float64 cam→base transforms: the per-frame feature where present, else the static one.

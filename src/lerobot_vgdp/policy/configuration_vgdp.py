@@ -17,12 +17,12 @@ from lerobot_vgdp.geometry.camera import (
     read_camera_params,
 )
 
-ENCODERS = ("vgdp", "rgb", "rgbd", "pointcloud")
-FUSIONS = ("cross_attention", "concat", "early")
-SCHEDULERS = ("DDPM", "DDIM")
-PREDICTION_TYPES = ("epsilon", "sample")
+# Written by the point-cloud step of the preprocessor, read by the variants that use the cloud.
 POINTCLOUD_KEY = "observation.pointcloud"
 POINTCLOUD_VALID_KEY = "observation.pointcloud_is_valid"
+
+SCHEDULERS = ("DDPM", "DDIM")
+PREDICTION_TYPES = ("epsilon", "sample")
 
 
 @PreTrainedConfig.register_subclass("vgdp")
@@ -69,7 +69,8 @@ class VGDPConfig(PreTrainedConfig):
         workspace_bounds: [[xmin, ymin, zmin], [xmax, ymax, zmax]] crop box in the robot base frame (metres);
             None keeps every valid point (or takes `workspace_bounds` from the dataset's depth feature info).
         depth_unit: Unit of float depth reaching the policy ("mm" as LeRobotDataset returns it by default, or
-            "m" with `--dataset.depth_output_unit=m`). uint16 depth is always millimetres.
+            "m" with `--dataset.depth_output_unit=m`), saved in the checkpoint's depth → metres step. Integer depth
+            (cameras, the ``vgdp_franka`` env) is always millimetres.
         allow_depth_resize: Accept depth of another resolution than the camera intrinsics (same aspect ratio
             only), rescaling the intrinsics as for a resize. Off: such depth is an error, in training (against
             the dataset's stored resolution) and at inference (against each frame).
@@ -165,8 +166,7 @@ class VGDPConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        _check_choice("encoder", self.encoder, ENCODERS)
-        _check_choice("fusion", self.fusion, FUSIONS)
+        variant_class(self.encoder, self.fusion)  # raises naming the registered encoders and fusions
         _check_choice("inference_scheduler", self.inference_scheduler, SCHEDULERS)
         _check_choice("prediction_type", self.prediction_type, PREDICTION_TYPES)
         _check_choice("depth_unit", self.depth_unit, ("mm", "m"))
@@ -192,16 +192,22 @@ class VGDPConfig(PreTrainedConfig):
 
     # ------------------------------------------------------------------ modalities
     @property
+    def variant(self) -> type:
+        """The observation encoder class of ``encoder`` / ``fusion`` (``policy/variants.py``)."""
+        return variant_class(self.encoder, self.fusion)
+
+    @property
     def uses_rgb(self) -> bool:
-        return self.encoder in ("vgdp", "rgb", "rgbd")
+        return "rgb" in self.variant.modalities
 
     @property
     def uses_pointcloud(self) -> bool:
-        return self.encoder in ("vgdp", "pointcloud")
+        return "pointcloud" in self.variant.modalities
 
     @property
     def uses_depth(self) -> bool:
-        return self.encoder != "rgb"
+        """The raw depth image (RGB-D) or the cloud made from it."""
+        return bool({"depth", "pointcloud"} & self.variant.modalities)
 
     @property
     def rgb_key(self) -> str:
@@ -221,7 +227,7 @@ class VGDPConfig(PreTrainedConfig):
         """The depth key of the RGB camera, resolved from the input features when `depth_key` is unset."""
         if self.depth_key is not None:
             return self.depth_key
-        if self.image_key is not None or self.encoder != "pointcloud":
+        if self.image_key is not None or self.uses_rgb:
             return self.rgb_key + DEPTH_SUFFIX
         depths = [k for k, ft in self.image_features.items() if _looks_like_depth(k, ft)]
         if len(depths) != 1:
@@ -301,6 +307,18 @@ class VGDPConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
+
+
+def variant_class(encoder: str, fusion: str) -> type:
+    """The observation-encoder class of ``encoder`` / ``fusion`` (``policy/variants.py``).
+
+    Imported on first use: the classes hold the network code, which the plugin import and the study tools
+    (which only read configs) must not load.
+    """
+    from lerobot_vgdp.policy import variants  # noqa: F401  (registers the shipped variants)
+    from lerobot_vgdp.policy.observation_encoder import variant_class as registered_variant
+
+    return registered_variant(encoder, fusion)
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:

@@ -30,14 +30,7 @@ RGB_VALID_KEY = "vgdp.rgb_is_valid"
 
 
 def model_card_section(config: VGDPConfig) -> str:
-    variant = {
-        "vgdp": f"VGDP (RGB + point cloud, fusion={config.fusion}, modality dropout "
-        f"{'p=' + str(config.modality_dropout_p) if config.modality_dropout else 'off'}, "
-        f"residual {'on' if config.fusion_residual else 'off'})",
-        "rgb": "the RGB-only Diffusion Policy baseline (DP)",
-        "rgbd": "the RGB-D (4-channel ResNet-18) baseline",
-        "pointcloud": "the point-cloud-only baseline (DP3)",
-    }[config.encoder]
+    variant = config.variant.describe(config)
     inputs = [f"`{config.rgb_key}` (RGB)"] if config.uses_rgb else []
     if config.uses_depth:
         inputs.append(f"`{config.resolved_depth_key}` (depth of the same camera, {config.depth_unit})")
@@ -63,7 +56,7 @@ class VGDPModel(nn.Module):
 
     def __init__(self, config: VGDPConfig):
         super().__init__()
-        self.observation_encoder = ObservationEncoder(config)
+        self.observation_encoder: ObservationEncoder = config.variant(config)
         self.head = DiffusionHead(config, global_cond_dim=self.observation_encoder.feature_dim * config.n_obs_steps)
 
 
@@ -93,19 +86,22 @@ class VGDPPolicy(PreTrainedPolicy):
         self._check_training_batch(batch)
         batch = self.with_validity(batch)
         rgb_absent, geometry_absent = self.absent_branches(batch)
-        dropped_rgb = dropped_geometry = torch.zeros_like(rgb_absent)
-        if self.config.encoder == "vgdp" and self.config.modality_dropout and self.training:
-            dropped_rgb, dropped_geometry = sample_modality_dropout(
-                rgb_absent.shape[0], self.config.modality_dropout_p, rgb_absent.device
-            )
-            if self.config.fusion == "early":
-                dropped_geometry = torch.zeros_like(dropped_geometry)
+        dropped_rgb, dropped_geometry = self._sample_dropout(rgb_absent.shape[0], rgb_absent.device)
         cond = self.model.observation_encoder(batch, rgb_absent | dropped_rgb, geometry_absent | dropped_geometry)
         loss = self.model.head.loss(cond, batch[ACTION], batch.get("action_is_pad"))
         return loss, {
             "rgb_dropped": dropped_rgb.float().mean().item(),
             "geometry_dropped": dropped_geometry.float().mean().item(),
         }
+
+    def _sample_dropout(self, batch_size: int, device: torch.device) -> tuple[Tensor, Tensor]:
+        """(drop_rgb, drop_geometry) per sample: modality dropout of the branches the variant lets it remove."""
+        droppable = self.model.observation_encoder.droppable
+        nothing = torch.zeros(batch_size, dtype=torch.bool, device=device)
+        if not (droppable and self.config.modality_dropout and self.training):
+            return nothing, nothing
+        drop_rgb, drop_geometry = sample_modality_dropout(batch_size, self.config.modality_dropout_p, device)
+        return (drop_rgb if "rgb" in droppable else nothing), (drop_geometry if "geometry" in droppable else nothing)
 
     @torch.no_grad()
     def update(self) -> None:
@@ -151,12 +147,13 @@ class VGDPPolicy(PreTrainedPolicy):
     # ------------------------------------------------------------------ inference
     def reset(self):
         """Clears the observation and action queues; call on every env reset."""
+        modalities = self.config.variant.modalities
         keys = [OBS_STATE]
-        if self.config.uses_rgb:
+        if "rgb" in modalities:
             keys += [self.config.rgb_key, RGB_VALID_KEY]
-        if self.config.encoder == "rgbd":
+        if "depth" in modalities:
             keys.append(self.config.resolved_depth_key)
-        if self.config.uses_pointcloud:
+        if "pointcloud" in modalities:
             keys += [POINTCLOUD_KEY, POINTCLOUD_VALID_KEY]
         self._queues = {key: deque(maxlen=self.config.n_obs_steps) for key in keys}
         self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
@@ -244,25 +241,9 @@ class VGDPPolicy(PreTrainedPolicy):
         return rgb_absent, geometry_absent
 
     def _check_usable(self, rgb_absent: Tensor, geometry_absent: Tensor) -> None:
-        encoder = self.config.encoder
-        if encoder == "vgdp" and self.config.fusion == "early" and geometry_absent.any():
-            raise ValueError("encoder='vgdp' with fusion='early' cannot act without a valid point cloud.")
-        if encoder == "vgdp" and (rgb_absent & geometry_absent).any():
-            raise ValueError(
-                f"Both the RGB image `{self.config.rgb_key}` and the point cloud from "
-                f"`{self.config.resolved_depth_key}` are missing or invalid: VGDP needs at least one."
-            )
-        if encoder in ("rgb", "rgbd") and rgb_absent.any():
-            raise ValueError(f"encoder={encoder!r} needs a valid `{self.config.rgb_key}` image in every frame.")
-        if encoder == "pointcloud" and geometry_absent.any():
-            raise ValueError(
-                f"encoder='pointcloud' needs points in the crop box from `{self.config.resolved_depth_key}`."
-            )
-        if encoder == "vgdp":
-            if rgb_absent.any():
-                self._report_missing(self.config.rgb_key)
-            if geometry_absent.any():
-                self._report_missing(POINTCLOUD_KEY)
+        """The variant raises where it cannot act; a branch it acts without is logged once."""
+        for branch in self.model.observation_encoder.check_usable(rgb_absent, geometry_absent):
+            self._report_missing(self.config.rgb_key if branch == "rgb" else POINTCLOUD_KEY)
 
     def _report_missing(self, key: str) -> None:
         if key not in self._reported_missing and not self.training:

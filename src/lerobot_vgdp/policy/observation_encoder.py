@@ -1,109 +1,139 @@
-"""Builds the diffusion condition c from one batch of observation windows, for every `encoder`/`fusion` switch."""
+"""The observation encoder: one class per variant (VGDP, its ablations, the DP / RGB-D / DP3 baselines).
+
+Everything that differs between variants lives in its class, which declares what it reads and does:
+
+- ``modalities``: inputs it reads ("rgb", "depth" — the raw depth image —, "pointcloud");
+- ``droppable``: branches modality dropout may remove in training ("rgb", "geometry");
+- ``feature_branches``: branches with a feature vector that the reliance diagnostic can replace by its mean;
+- :meth:`describe`: the one-line description of the model card;
+- :meth:`encode_branches` / :meth:`fuse`: how a window becomes the condition;
+- :meth:`check_usable`: what it does when a branch is missing or invalid at inference.
+
+The policy and its processors only ask the variant. A variant registers with :func:`register_variant` under its
+``encoder`` name (and, for VGDP's fusion ablations, its ``fusion`` name); ``VGDPConfig.encoder`` / ``fusion``
+select it. Adding one is one class and its registration (see ``policy/variants.py`` and ``tests``).
+Module attribute names (``state_encoder``, ``image_encoder``, ``point_encoder``, ``fusion``) are part of the
+checkpoint format: they are the state-dict keys of saved models.
+"""
+
+from typing import ClassVar
 
 import torch
 from lerobot.utils.constants import OBS_STATE
 from torch import Tensor, nn
 
 from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
-from lerobot_vgdp.fusion import ComplementarityAwareFusion, EarlyFusion
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, VGDPConfig
 
-EARLY_FUSION_RGB_TILE_DIM = 64
+_REGISTRY: dict[tuple[str, str | None], type["ObservationEncoder"]] = {}
+
+
+def register_variant(encoder: str, fusion: str | None = None):
+    """Class decorator: ``VGDPConfig(encoder=encoder[, fusion=fusion])`` builds this observation encoder."""
+
+    def register(cls: type["ObservationEncoder"]) -> type["ObservationEncoder"]:
+        key = (encoder, fusion)
+        if key in _REGISTRY and _REGISTRY[key] is not cls:
+            raise ValueError(
+                f"An observation encoder is already registered for encoder={encoder!r}, fusion={fusion!r}."
+            )
+        _REGISTRY[key] = cls
+        return cls
+
+    return register
+
+
+def registered_encoders() -> list[str]:
+    return sorted({encoder for encoder, _ in _REGISTRY})
+
+
+def registered_fusions(encoder: str | None = None) -> list[str]:
+    """Fusion names registered for ``encoder`` (None: for any encoder)."""
+    return sorted({fusion for name, fusion in _REGISTRY if encoder in (None, name) and fusion is not None})
+
+
+def variant_class(encoder: str, fusion: str) -> type["ObservationEncoder"]:
+    """The class of ``encoder`` (VGDP: of its ``fusion``); a ValueError names the registered choices."""
+    if fusion not in registered_fusions():
+        raise ValueError(f"`fusion` must be one of {registered_fusions()}; got {fusion!r}.")
+    cls = _REGISTRY.get((encoder, fusion)) or _REGISTRY.get((encoder, None))
+    if cls is None:
+        if encoder not in registered_encoders():
+            raise ValueError(f"`encoder` must be one of {registered_encoders()}; got {encoder!r}.")
+        raise ValueError(
+            f"`fusion` of encoder={encoder!r} must be one of {registered_fusions(encoder)}; got {fusion!r}."
+        )
+    return cls
 
 
 class ObservationEncoder(nn.Module):
     """Encodes (B, T, ...) observation windows into the flattened condition (B, T · feature_dim).
 
-    encoder="rgb" / "rgbd" / "pointcloud" are the single-stream baselines (DP, RGB-D ResNet, DP3): their
-    feature goes to the head as is, next to the state feature. encoder="vgdp" fuses the ResNet and DP3
-    features through `fusion` (see `lerobot_vgdp.fusion`).
+    Subclasses build their modality modules after calling ``super().__init__(config)`` (which builds the state
+    encoder: module creation order fixes the initial weights of a seed) and set ``modality_dim``.
     """
 
-    def __init__(self, config: VGDPConfig):
+    modalities: ClassVar[frozenset[str]] = frozenset()
+    droppable: ClassVar[tuple[str, ...]] = ()
+    feature_branches: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, config):
         super().__init__()
         self.config = config
         self.state_encoder = StateEncoder(config.robot_state_feature.shape[0], config.state_feature_dim)
-        point_channels = cloud_channels(config.use_pointcloud_color)
-        if config.uses_rgb:
-            self.image_encoder = ResNetImageEncoder(
-                in_channels=4 if config.encoder == "rgbd" else 3,
-                image_shape=tuple(config.input_features[config.rgb_key].shape[1:]),
-                crop_ratio=config.crop_ratio,
-                pretrained_weights=config.pretrained_backbone_weights,
-                use_group_norm=config.use_group_norm,
-            )
-        self.early_fusion = config.encoder == "vgdp" and config.fusion == "early"
-        if config.uses_pointcloud and not self.early_fusion:
-            self.point_encoder = DP3PointEncoder(point_channels, config.pointnet_dims, config.pointcloud_feature_dim)
-        if self.early_fusion:
-            self.fusion = EarlyFusion(
-                rgb_dim=ResNetImageEncoder.feature_dim,
-                point_channels=point_channels,
-                rgb_tile_dim=EARLY_FUSION_RGB_TILE_DIM,
-                hidden_dims=config.pointnet_dims,
-                point_feature_dim=config.pointcloud_feature_dim,
-                shared_dim=config.fusion_dim,
-                dropout=config.fusion_dropout,
-            )
-        elif config.encoder == "vgdp":
-            self.fusion = ComplementarityAwareFusion(
-                rgb_dim=ResNetImageEncoder.feature_dim,
-                geometry_dim=config.pointcloud_feature_dim,
-                shared_dim=config.fusion_dim,
-                attention=config.fusion == "cross_attention",
-                residual=config.fusion_residual,
-                num_heads=config.fusion_num_heads,
-                dropout=config.fusion_dropout,
-            )
-        self.feature_dim = self.state_encoder.feature_dim + self._modality_feature_dim()
+        self.modality_dim = 0
 
-    def _modality_feature_dim(self) -> int:
-        if self.config.encoder == "vgdp":
-            return self.fusion.feature_dim
-        if self.config.encoder == "pointcloud":
-            return self.point_encoder.feature_dim
-        return ResNetImageEncoder.feature_dim
+    @property
+    def feature_dim(self) -> int:
+        return self.state_encoder.feature_dim + self.modality_dim
+
+    @classmethod
+    def describe(cls, config) -> str:
+        raise NotImplementedError
 
     def forward(self, batch: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
         """batch holds (B, T, ...) windows; *_absent (B,) bool mark branches dropped or missing → (B, T·D)."""
         return self.fuse(self.encode_branches(batch), rgb_absent, geometry_absent)
 
     def encode_branches(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        """The per-branch features before fusion, (B, T, D) each: "state", and "rgb" and/or "geometry".
+        """Per-branch inputs of :meth:`fuse`, (B, T, ...) each: "state" and the variant's own branches."""
+        return {"state": self.state_encoder(batch[OBS_STATE]), **self.encode_modalities(batch)}
 
-        "rgb" is the ResNet feature (of the RGB-D image for encoder="rgbd"), "geometry" the DP3 feature; with early
-        fusion, "geometry" is the point cloud itself (B, T, N, C), since the point encoder runs after fusion.
-        """
-        branches = {"state": self.state_encoder(batch[OBS_STATE])}
-        if self.config.uses_rgb:
-            branches["rgb"] = self._encode_images(batch)
-        if self.config.uses_pointcloud:
-            points = batch[POINTCLOUD_KEY]
-            branches["geometry"] = points if self.early_fusion else self._encode_points(points)
-        return branches
+    def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        raise NotImplementedError
 
     def fuse(self, branches: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
-        """Branch features of :meth:`encode_branches` → the flattened condition (B, T·feature_dim)."""
-        features = [branches["state"]]
-        if self.config.encoder == "pointcloud":
-            features.append(branches["geometry"])
-        elif self.config.encoder in ("rgb", "rgbd"):
-            features.append(branches["rgb"])
-        elif self.early_fusion:
-            features.append(self.fusion(branches["rgb"], branches["geometry"], rgb_absent))
-        else:
-            features.append(self.fusion(branches["rgb"], branches["geometry"], rgb_absent, geometry_absent))
-        return torch.cat(features, dim=-1).flatten(start_dim=1)
+        """Branches of :meth:`encode_branches` → the flattened condition (B, T·feature_dim)."""
+        modality = self.fuse_modalities(branches, rgb_absent, geometry_absent)
+        return torch.cat([branches["state"], modality], dim=-1).flatten(start_dim=1)
 
-    def _encode_images(self, batch: dict[str, Tensor]) -> Tensor:
-        images = batch[self.config.rgb_key]
-        if self.config.encoder == "rgbd":
-            depth = batch[self.config.resolved_depth_key] / self.config.max_depth_m
-            images = torch.cat([images, depth.clamp(0.0, 1.0)], dim=2)
+    def fuse_modalities(self, branches: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    def check_usable(self, rgb_absent: Tensor, geometry_absent: Tensor) -> list[str]:
+        """Raises where the variant cannot act on the absent branches; returns the absent ones it acts without."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ shared building blocks
+    def make_image_encoder(self, in_channels: int = 3) -> ResNetImageEncoder:
+        config = self.config
+        return ResNetImageEncoder(
+            in_channels=in_channels,
+            image_shape=tuple(config.input_features[config.rgb_key].shape[1:]),
+            crop_ratio=config.crop_ratio,
+            pretrained_weights=config.pretrained_backbone_weights,
+            use_group_norm=config.use_group_norm,
+        )
+
+    def make_point_encoder(self) -> DP3PointEncoder:
+        config = self.config
+        return DP3PointEncoder(cloud_channels(config.use_pointcloud_color), config.pointnet_dims,
+                               config.pointcloud_feature_dim)
+
+    def encode_images(self, images: Tensor) -> Tensor:
         b, t = images.shape[:2]
         return self.image_encoder(images.flatten(0, 1)).unflatten(0, (b, t))
 
-    def _encode_points(self, points: Tensor) -> Tensor:
+    def encode_points(self, points: Tensor) -> Tensor:
         b, t = points.shape[:2]
         return self.point_encoder(points.flatten(0, 1)).unflatten(0, (b, t))

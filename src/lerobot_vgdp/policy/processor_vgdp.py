@@ -1,9 +1,11 @@
 """VGDP's pre/post-processing pipelines (found by LeRobot's factory as `make_vgdp_pre_post_processors`).
 
-Input: rename → add batch dim → shape check → depth → point cloud (CPU, cached for dataset frames) → device →
-normalize. The shape check (``policy/input_check.py``) names a key whose per-frame shape is not the checkpoint's.
-The point-cloud step runs before the device step so that FPS works on CPU memory whatever the policy device,
-and the normalizer skips raw depth and camera poses (they are geometry in metres, not image statistics).
+Input: rename → add batch dim → shape check → depth → metres → point cloud (CPU, cached for dataset frames) →
+device → normalize. Each variant gets only the steps it reads: depth → metres for every variant that reads depth
+(the RGB-D baseline, the point-cloud ones), the cloud only for the variants that use it. The shape check
+(``policy/input_check.py``) names a key whose per-frame shape is not the checkpoint's. The depth steps run before
+the device step so that FPS works on CPU memory whatever the policy device, and the normalizer skips depth and
+camera poses (they are geometry in metres, not image statistics).
 Output: unnormalize → CPU. Every step is a registered LeRobot step, so the pipelines saved with a checkpoint
 (`policy_preprocessor.json`) rebuild the exact same cloud in `lerobot-eval` and on the robot.
 """
@@ -19,19 +21,26 @@ from lerobot.processor import (
     make_policy_processor_pipelines,
 )
 
+from lerobot_vgdp.geometry.depth import DepthToMetresStep
 from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
 from lerobot_vgdp.policy.input_check import CheckInputShapesStep, expected_shapes
 
 
+def make_depth_to_metres_step(config: VGDPConfig) -> DepthToMetresStep:
+    return DepthToMetresStep(depth_key=config.resolved_depth_key, depth_unit=config.depth_unit,
+                             min_depth_m=config.min_depth_m, max_depth_m=config.max_depth_m)
+
+
 def make_depth_to_pointcloud_step(config: VGDPConfig) -> DepthToPointCloudStep:
+    """The cloud step reads the metres the step before it wrote."""
     return DepthToPointCloudStep(
         depth_key=config.resolved_depth_key,
         camera_intrinsics=config.camera_intrinsics,
         camera_extrinsics=config.camera_extrinsics,
         workspace_bounds=config.workspace_bounds,
         num_points=config.num_points,
-        depth_unit=config.depth_unit,
+        depth_unit="m",
         allow_resize=config.allow_depth_resize,
         min_depth_m=config.min_depth_m,
         max_depth_m=config.max_depth_m,
@@ -59,6 +68,8 @@ def make_vgdp_pre_post_processors(
     check_shapes = CheckInputShapesStep(expected_shapes(config.input_features))
     input_steps = [steps.rename_observations, steps.add_batch_dim, check_shapes]
     if config.uses_depth:
+        input_steps.append(make_depth_to_metres_step(config))
+    if config.uses_pointcloud:
         input_steps.append(make_depth_to_pointcloud_step(config))
     input_steps += [steps.to_device, normalize]
     return make_policy_processor_pipelines(input_steps=input_steps, output_steps=[steps.unnormalize, steps.to_cpu])

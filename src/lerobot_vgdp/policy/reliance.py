@@ -49,9 +49,9 @@ class Reliance:
 def removal_method(policy: VGDPPolicy, branch: str) -> str:
     """"absent_token" where modality dropout trained that path, else "mean_feature"."""
     config = policy.config
-    dropout_trained = config.encoder == "vgdp" and config.modality_dropout and config.modality_dropout_p > 0
-    trained_absent = {"rgb": dropout_trained, "geometry": dropout_trained and config.fusion != "early"}
-    return "absent_token" if trained_absent.get(branch, False) else "mean_feature"
+    dropout_trained = config.modality_dropout and config.modality_dropout_p > 0
+    dropped_in_training = dropout_trained and branch in policy.model.observation_encoder.droppable
+    return "absent_token" if dropped_in_training else "mean_feature"
 
 
 def _chunk_distance(first: Tensor, second: Tensor) -> float:
@@ -84,8 +84,8 @@ def measure_reliance(policy: VGDPPolicy, window: dict[str, Tensor], seed: int = 
     changes: dict[str, float | None] = dict.fromkeys(BRANCHES)
     removal: dict[str, str] = {}
     for branch in BRANCHES:
-        if branch not in branches or branch == "geometry" and encoder.early_fusion:
-            continue  # early fusion's geometry is the raw cloud itself: there is no feature to remove
+        if branch != "state" and branch not in encoder.feature_branches:
+            continue  # a branch the variant lacks, or one with no feature vector (early fusion's raw cloud)
         removal[branch] = removal_method(policy, branch)
         features, rgb_off, geometry_off = dict(branches), rgb_absent, geometry_absent
         if removal[branch] == "absent_token":

@@ -19,6 +19,7 @@ FINGERTIP_BELOW_SITE = 0.05
 # Lowest site height that keeps the fingertips 5 mm above the table top.
 MIN_GRASP_Z = FINGERTIP_BELOW_SITE + 0.005
 OPEN, CLOSED = GRIPPER_MAX_WIDTH, 0.0
+ENTRY_SETTLE_STEPS = 2  # control steps at rest above a tight fit before entering it
 
 
 @dataclass(frozen=True)
@@ -101,17 +102,25 @@ def symmetric_yaw(yaw: float, period: float) -> float:
 
 
 def pick_and_place(grasp: np.ndarray, grasp_yaw: float, release: np.ndarray, release_yaw: float,
-                   carry_height: float) -> list[Waypoint]:
-    """Hover, descend, close, lift to ``carry_height``, move over ``release``, descend, open, retreat upwards."""
+                   carry_height: float, entry_height: float | None = None) -> list[Waypoint]:
+    """Hover, descend, close, lift to ``carry_height``, move over ``release``, descend, open, retreat upwards.
+
+    With ``entry_height`` the descent stops that far above ``release`` until the arm is at rest, so a tight fit
+    is entered slowly and straight (a long fast descent drifts sideways by up to a centimetre).
+    """
     above = np.array([0, 0, carry_height])
     grasp_hover = np.append(grasp[:2], carry_height)
     release_hover = np.append(release[:2], carry_height)
+    entry = [] if entry_height is None else [
+        Waypoint(release + np.array([0, 0, entry_height]), release_yaw, CLOSED, wait_steps=ENTRY_SETTLE_STEPS)
+    ]
     return [
         Waypoint(grasp_hover, grasp_yaw, OPEN),
         Waypoint(grasp, grasp_yaw, OPEN, wait_steps=1),
         Waypoint(grasp, grasp_yaw, CLOSED, wait_steps=4),
         Waypoint(grasp_hover, grasp_yaw, CLOSED),
         Waypoint(release_hover, release_yaw, CLOSED),
+        *entry,
         Waypoint(release, release_yaw, CLOSED, wait_steps=1),
         Waypoint(release, release_yaw, OPEN, wait_steps=3),
         Waypoint(release + above * 0.5, release_yaw, OPEN, wait_steps=2),
@@ -215,7 +224,8 @@ def _peg_plan(model, data) -> list[Waypoint]:
     site_above_peg_bottom = grasp[2] - (data.body(PEG.name).xpos[2] - PEG.half_height)
     hole = data.body(PEG_HOLE.name).xpos
     release = np.array([hole[0], hole[1], 0.005 + site_above_peg_bottom])
-    return pick_and_place(grasp, 0.0, release, 0.0, carry_height=site_above_peg_bottom + PEG_HOLE.height + 0.05)
+    return pick_and_place(grasp, 0.0, release, 0.0, carry_height=site_above_peg_bottom + PEG_HOLE.height + 0.05,
+                          entry_height=PEG_HOLE.height)
 
 
 # ------------------------------------------------------------------ close_box

@@ -32,14 +32,29 @@ def _gpu_names() -> list[str]:
     return [name.strip() for name in result.stdout.splitlines() if name.strip()] if result.returncode == 0 else []
 
 
+# Versions that change what a policy learns or how the simulator behaves.
+VERSIONED_PACKAGES = ("lerobot", "torch", "mujoco", "diffusers", "fpsample")
+
+
+def package_versions() -> dict[str, str | None]:
+    versions = {}
+    for name in VERSIONED_PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
 def hardware(threads: int | None) -> dict[str, object]:
-    """CPU model, cores, the threads the study gave its subprocesses, and GPUs (by name; none on a CPU box)."""
+    """CPU model, cores, the threads the study gave its subprocesses, GPUs (none on a CPU box), package versions."""
     return {
         "cpu": _cpu_model(),
         "cores": os.cpu_count(),
         "threads": threads,
         "gpus": _gpu_names(),
         "platform": platform.platform(),
+        "packages": package_versions(),
     }
 
 

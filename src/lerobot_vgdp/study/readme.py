@@ -49,6 +49,8 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
     commits = sorted({commit for run in runs for commit in run.get("commits", [])})
     threads = sorted({count for run in runs for count in run.get("threads", [])})
     hours = sum(run["wall_s"] for run in runs if run.get("wall_s")) / 3600
+    packages = sorted({f"{name} {version}" for run in runs for name, version in
+                       ((run.get("hardware") or {}).get("packages") or {}).items() if version})
     return [
         f"Reproduce with `vgdp-study --preset {preset}` (resumable; small results land in `{output_dir}/`, which is "
         "committed, so a study can be finished on another machine), then "
@@ -61,7 +63,8 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
         f"- Evaluation: {'/'.join(map(str, episodes))} episodes per level × split (`lerobot-eval`)",
         f"- Hardware: {'; '.join(hardware) or 'not recorded'}"
         + (f"; {'/'.join(map(str, threads))} thread(s) per training process" if threads else ""),
-        f"- Code: commit {', '.join(c[:12] for c in commits) or 'not recorded'}",
+        f"- Code: commit {', '.join(c[:12] for c in commits) or 'not recorded'}"
+        + (f"; {', '.join(packages)}" if packages else ""),
         "",
     ]
 

@@ -1,0 +1,92 @@
+"""Observation-encoder variants are objects: one defined here, outside the policy's files, trains and acts; the
+policy's processors give each variant only the depth steps it reads."""
+
+import json
+
+import pytest
+import torch
+from policy_helpers import online_frame, small_config, training_batch
+from torch import nn
+
+from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
+from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy, model_card_section
+from lerobot_vgdp.policy.observation_encoder import ObservationEncoder, register_variant, registered_encoders
+from lerobot_vgdp.policy.processor_vgdp import make_vgdp_pre_post_processors
+
+
+@register_variant("test_centroid")
+class CentroidEncoder(ObservationEncoder):
+    """A toy geometric baseline: the centroid and spread of the point cloud through an MLP."""
+
+    modalities = frozenset({"pointcloud"})
+    feature_branches = ("geometry",)
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.centroid_mlp = nn.Sequential(nn.Linear(6, 32), nn.ReLU(), nn.Linear(32, 32))
+        self.modality_dim = 32
+
+    @classmethod
+    def describe(cls, config) -> str:
+        return "a point-cloud centroid baseline (test)"
+
+    def encode_modalities(self, batch):
+        points = batch[POINTCLOUD_KEY]
+        return {"geometry": self.centroid_mlp(torch.cat([points.mean(dim=-2), points.std(dim=-2)], dim=-1))}
+
+    def fuse_modalities(self, branches, rgb_absent, geometry_absent):
+        return branches["geometry"]
+
+    def check_usable(self, rgb_absent, geometry_absent):
+        if geometry_absent.any():
+            raise ValueError("test_centroid needs a point cloud.")
+        return []
+
+
+def test_a_variant_registered_outside_the_policy_trains_and_acts():
+    assert "test_centroid" in registered_encoders()
+    policy = VGDPPolicy(small_config(encoder="test_centroid", num_inference_steps=2))
+    assert isinstance(policy.model.observation_encoder, CentroidEncoder)
+    assert policy.config.uses_pointcloud and not policy.config.uses_rgb
+    batch = training_batch(policy.config)
+    del batch["observation.images.front"]  # it reads no camera
+    optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-3)
+    policy.train()
+    before = [p.detach().clone() for p in policy.model.observation_encoder.centroid_mlp.parameters()]
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    optimizer.step()
+    after = policy.model.observation_encoder.centroid_mlp.parameters()
+    assert any(not torch.equal(b, p) for b, p in zip(before, after, strict=True))
+    policy.eval()
+    action = policy.select_action(online_frame(batch))
+    assert action.shape == (4, 8) and torch.isfinite(action).all()
+    assert "This checkpoint is a point-cloud centroid baseline (test)" in model_card_section(policy.config)
+    with pytest.raises(ValueError, match="test_centroid needs a point cloud"):
+        policy.reset()
+        frame = online_frame(batch)
+        frame["observation.pointcloud_is_valid"] = torch.zeros(4, dtype=torch.bool)
+        policy.select_action(frame)
+
+
+def test_unknown_encoder_or_fusion_lists_the_registered_ones():
+    with pytest.raises(ValueError, match=r"`encoder` must be one of \[.*'pointcloud'.*'rgb'.*'vgdp'"):
+        small_config(encoder="vit_rgbd")
+    with pytest.raises(ValueError, match=r"`fusion` must be one of \['concat', 'cross_attention', 'early'\]"):
+        small_config(fusion="film")
+
+
+@pytest.mark.parametrize(
+    ("overrides", "steps"),
+    [
+        ({}, ["vgdp_check_input_shapes", "vgdp_depth_to_metres", "vgdp_depth_to_pointcloud"]),
+        ({"encoder": "rgbd"}, ["vgdp_check_input_shapes", "vgdp_depth_to_metres"]),
+        ({"encoder": "rgb"}, ["vgdp_check_input_shapes"]),
+        ({"encoder": "pointcloud"}, ["vgdp_check_input_shapes", "vgdp_depth_to_metres", "vgdp_depth_to_pointcloud"]),
+    ],
+)
+def test_each_variant_gets_only_the_depth_steps_it_reads(tmp_path, overrides, steps):
+    preprocessor, _ = make_vgdp_pre_post_processors(small_config(**overrides))
+    preprocessor.save_pretrained(tmp_path, config_filename="policy_preprocessor.json")
+    saved = json.loads((tmp_path / "policy_preprocessor.json").read_text())["steps"]
+    assert [s["registry_name"] for s in saved if s.get("registry_name", "").startswith("vgdp_")] == steps
