@@ -35,6 +35,7 @@ def test_a_disconnected_fusion_branch_has_zero_reliance(disconnected, connected)
     reliance = measure_reliance(policy, window_of(policy))
     assert getattr(reliance, disconnected) == 0.0
     assert getattr(reliance, connected) > 1e-3 and reliance.state > 1e-3 and reliance.noise > 1e-2
+    assert reliance.vision > 1e-3  # the connected branch still carries camera information
     assert reliance.removal == {"rgb": "absent_token", "geometry": "absent_token", "state": "mean_feature"}
 
 
@@ -46,6 +47,15 @@ def test_disconnected_state_has_zero_state_reliance_and_noise_is_measured_apart(
     reliance = measure_reliance(policy, window_of(policy))
     assert reliance.state < 1e-5 and reliance.rgb > 1e-3  # a mean of equal features is equal up to rounding
     assert measure_reliance(policy, window_of(policy), seed=1).noise != reliance.noise  # other draws, other spread
+
+
+def test_a_policy_blind_to_both_camera_branches_has_zero_vision_reliance():
+    policy = policy_of(modality_dropout=False)
+    fusion = policy.model.observation_encoder.fusion
+    disconnect(fusion.project_rgb, fusion.absent_rgb)
+    disconnect(fusion.project_geometry, fusion.absent_geometry)
+    reliance = measure_reliance(policy, window_of(policy))
+    assert reliance.vision < 1e-5 and reliance.rgb < 1e-5 and reliance.geometry < 1e-5 and reliance.state > 1e-3
 
 
 def test_same_seed_gives_the_same_numbers():

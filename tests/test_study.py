@@ -266,7 +266,7 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
     assert f"| vgdp | VGDP | 90 ({low:.0f}–{high:.0f}) |" in markdown
     assert "| VGDP | 100 | 97 | 95 | 95 |" in markdown  # the paper's Table V, same rows and levels
     assert "| DP (RGB-only) | 81 | 52 | 42 | 32 |" in markdown
-    assert "| dp | close_box | L0 | 0.200 | — | 0.300 | 0.500 |" in markdown
+    assert "| dp | close_box | L0 | 0.200 | — | — | 0.300 | 0.500 |" in markdown  # no "all camera" recorded
 
 
 def test_wilson_interval_matches_known_values():

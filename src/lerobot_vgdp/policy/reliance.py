@@ -15,6 +15,11 @@ Reliance of a branch = mean over frames of the RMS difference between the two ch
 space (``MIN_MAX`` → [-1, 1], so joints and gripper weigh alike). For scale, ``noise`` is the same distance between
 two chunks sampled from different noise with every branch present: a branch whose reliance is far below it barely
 steers the policy. A branch a variant does not have is ``None``.
+
+``vision`` removes every camera branch at once, each by its mean feature, the same way for every variant: how much
+the actions depend on what the camera sees at all, as against the robot state. It is the number to compare across
+variants: VGDP trained with modality dropout learns to act on either camera branch alone, so removing one (by its
+absent token) can cost little although the policy does use the camera.
 """
 
 from dataclasses import dataclass
@@ -33,6 +38,7 @@ class Reliance:
 
     Args:
         rgb, geometry, state: Mean RMS change of the normalized action chunk when the branch is removed.
+        vision: The same with every camera branch replaced by its mean feature at once.
         noise: Mean RMS change between two noise draws, every branch present.
         removal: How each present branch was removed: "absent_token" or "mean_feature".
         frames: Number of observation windows measured.
@@ -41,6 +47,7 @@ class Reliance:
     rgb: float | None
     geometry: float | None
     state: float
+    vision: float
     noise: float
     removal: dict[str, str]
     frames: int
@@ -94,8 +101,11 @@ def measure_reliance(policy: VGDPPolicy, window: dict[str, Tensor], seed: int = 
         else:
             features[branch] = branches[branch].mean(dim=0, keepdim=True).expand_as(branches[branch])
         changes[branch] = _chunk_distance(full, sample(features, rgb_off, geometry_off, noise))
+    camera_means = {branch: branches[branch].mean(dim=0, keepdim=True).expand_as(branches[branch])
+                    for branch in encoder.feature_branches}
+    vision = _chunk_distance(full, sample({**branches, **camera_means}, rgb_absent, geometry_absent, noise))
     return Reliance(
-        rgb=changes["rgb"], geometry=changes["geometry"], state=changes["state"],
+        rgb=changes["rgb"], geometry=changes["geometry"], state=changes["state"], vision=vision,
         noise=_chunk_distance(full, sample(branches, rgb_absent, geometry_absent, other_noise)),
         removal=removal, frames=batch_size,
     )

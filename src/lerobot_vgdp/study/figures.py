@@ -17,7 +17,7 @@ from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically  # noqa: E402
 from lerobot_vgdp.study.report_markdown import wilson_interval  # noqa: E402
 
 PLOTS_DIR = "plots"
-BRANCH_COLORS = {"rgb": "tab:red", "geometry": "tab:blue", "state": "tab:gray"}
+BRANCH_COLORS = {"rgb": "tab:red", "geometry": "tab:blue", "vision": "tab:purple", "state": "tab:gray"}
 
 
 def _save(figure: plt.Figure, path: Path) -> Path:
@@ -88,16 +88,16 @@ def loss_plot(train_records: dict[str, dict], path: Path) -> Path | None:
 
 
 def reliance_plot(report: dict, path: Path) -> Path | None:
-    """Bars of RGB / geometry / state reliance per run, with each run's noise-draw change as a black tick."""
+    """Bars of RGB / geometry / all-camera / state reliance per run, with the noise-draw change as a black tick."""
     runs = [run for run in report.get("runs", []) if "reliance" in run]
     if not runs:
         return None
     figure, axis = plt.subplots(figsize=(1.5 + 0.9 * len(runs), 3.4))
-    width = 0.27
-    for offset, branch in zip((-width, 0.0, width), BRANCH_COLORS, strict=True):
-        values = [run["reliance"][branch] if run["reliance"][branch] is not None else float("nan") for run in runs]
+    width = 0.2
+    for offset, branch in zip((-1.5 * width, -0.5 * width, 0.5 * width, 1.5 * width), BRANCH_COLORS, strict=True):
+        values = [float("nan") if run["reliance"].get(branch) is None else run["reliance"][branch] for run in runs]
         axis.bar([i + offset for i in range(len(runs))], values, width, label=branch, color=BRANCH_COLORS[branch])
-    axis.scatter(range(len(runs)), [run["reliance"]["noise"] for run in runs], marker="_", s=400, color="black",
+    axis.scatter(range(len(runs)), [run["reliance"]["noise"] for run in runs], marker="_", s=500, color="black",
                  label="noise draw", zorder=3)
     axis.set_xticks(range(len(runs)), [f"{run['policy']}\nL{run['level']}" for run in runs], fontsize="small")
     axis.set_ylabel("RMS action change (normalized)")

@@ -34,6 +34,7 @@ from lerobot_vgdp.study.report_markdown import report_markdown
 EVAL_INFO = "eval_info.json"
 TRAIN_RESULT = "train.json"
 RELIANCE_RESULT = "reliance.json"
+RELIANCE_KEYS = ("rgb", "geometry", "vision", "state", "noise")
 REPORT_JSON = "report.json"
 REPORT_MD = "report.md"
 
@@ -140,7 +141,7 @@ def _run_summary(record: RunRecord) -> dict:
         "threads": sorted({a["threads"] for a in train.get("attempts", []) if a.get("threads")}),
     }
     if record.reliance is not None:
-        summary["reliance"] = {key: record.reliance.get(key) for key in ("rgb", "geometry", "state", "noise")}
+        summary["reliance"] = {key: record.reliance.get(key) for key in RELIANCE_KEYS}
         summary["reliance"]["removal"] = record.reliance.get("removal")
     return summary
 

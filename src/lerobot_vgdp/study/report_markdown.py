@@ -157,15 +157,18 @@ def reliance_table(report: dict) -> list[str]:
     rows = []
     for run in runs:
         reliance = run["reliance"]
-        rows.append([run["policy"], run["task"], f"L{run['level']}", _number(reliance["rgb"]),
-                     _number(reliance["geometry"]), _number(reliance["state"]), _number(reliance["noise"]),
+        rows.append([run["policy"], run["task"], f"L{run['level']}",
+                     *(_number(reliance.get(key)) for key in ("rgb", "geometry", "vision", "state", "noise")),
                      ", ".join(f"{k}: {v.replace('_', ' ')}" for k, v in (reliance.get("removal") or {}).items())])
-    header = ["policy", "task", "level", "RGB", "geometry", "state", "noise draw", "removed by"]
+    header = ["policy", "task", "level", "RGB", "geometry", "all camera", "state", "noise draw", "RGB/geometry/state "
+              "removed by"]
     return ["### Modality reliance", "",
-            "RMS change of the executed action chunk (normalized actions, [-1, 1]) on held-out episodes "
-            "when one branch is removed, from the same diffusion noise; `noise draw` is the change from another "
-            "noise draw with every branch present. A branch far below the noise draw barely steers the policy.", "",
-            *_table(header, rows)]
+            "RMS change of the executed action chunk (normalized actions, [-1, 1]) on held-out episodes when a "
+            "branch is removed, from the same diffusion noise: RGB, geometry and state one at a time (by the absent "
+            "token where modality dropout trained it, else by the branch's mean feature), `all camera` every camera "
+            "branch at once by its mean feature (comparable across variants); `noise draw` is the change from "
+            "another noise draw with every branch present. A branch far below the noise draw barely steers the "
+            "policy.", "", *_table(header, rows)]
 
 
 def training_table(report: dict) -> list[str]:
