@@ -19,7 +19,14 @@ from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
 
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-from lerobot_vgdp.policy.offline import action_errors, dataset_windows
+from lerobot_vgdp.policy.offline import (
+    action_errors,
+    dataset_windows,
+    episode_starts,
+    evenly_spaced,
+    load_checkpoint,
+    open_dataset,
+)
 
 BIN = Path(sys.executable).parent
 CPU_POLICY = ["--policy.device=cpu", "--policy.push_to_hub=false", "--policy.down_dims=[32,64]",
@@ -71,7 +78,10 @@ def test_lerobot_train_then_from_pretrained_acts(tmp_path):
     assert torch.isfinite(policy.select_action(preprocessor(no_rgb))).all()
 
     # The offline check of `make demo`: executed chunks on dataset windows against the demonstrated ones.
-    windows = dataset_windows(checkpoint, tmp_path / "data", "local/vgdp_tabletop", frames=6)
+    loaded = load_checkpoint(checkpoint)
+    frames = open_dataset(loaded, tmp_path / "data", "local/vgdp_tabletop")
+    assert episode_starts(frames) == [0, 12]
+    windows = dataset_windows(loaded, frames, evenly_spaced(frames, 6))
     assert windows.window[POINTCLOUD_KEY].shape == (6, 2, 256, 3) and windows.actions.shape == (6, 8, 8)
     errors = action_errors(windows)
     demonstrated = LeRobotDataset("local/vgdp_tabletop", root=tmp_path / "data").hf_dataset["action"]

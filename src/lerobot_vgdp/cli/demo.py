@@ -91,10 +91,11 @@ def main(argv: list[str] | None = None) -> None:
 
     overall = json.loads((eval_dir / "eval_info.json").read_text())["overall"]
     import lerobot_vgdp  # noqa: F401  (registers the policy and its processor steps in this process)
-    from lerobot_vgdp.policy.offline import action_errors, dataset_windows
+    from lerobot_vgdp.policy.offline import action_errors, dataset_windows, evenly_spaced, load_checkpoint, open_dataset
 
-    windows = dataset_windows(checkpoint, dataset, f"local/vgdp_demo_{settings.task}", OFFLINE_FRAMES)
-    errors = action_errors(windows)
+    trained = load_checkpoint(checkpoint)
+    frames = open_dataset(trained, dataset, f"local/vgdp_demo_{settings.task}")
+    errors = action_errors(dataset_windows(trained, frames, evenly_spaced(frames, OFFLINE_FRAMES)))
     verdict = "beats" if errors["trained"] < min(errors["untrained"], errors["mean action"]) else "does NOT beat"
     print(f"""
 VGDP demo finished ({settings.task}, level {settings.level}, {settings.steps} CPU training steps)

@@ -4,8 +4,10 @@
         --repo-id local/heldout [--frames 48] [--seed 0] [--output reliance.json]
 
 Prints, and writes as JSON, how much the predicted action chunk changes (RMS, normalized action units) when the
-RGB branch, the geometry branch or the robot state is taken away, next to the change from another diffusion
-noise draw; see :mod:`lerobot_vgdp.policy.reliance` for exactly what is measured.
+RGB branch, the geometry branch, every camera branch or the robot state is taken away, next to the change from
+another diffusion noise draw, on ``--frames`` evenly spaced frames and (``at_episode_start``) on the first frame of
+every episode, where the state is the same for all and only the camera tells the scene apart; see
+:mod:`lerobot_vgdp.policy.reliance` for exactly what is measured.
 """
 
 import argparse
@@ -33,14 +35,24 @@ def main(argv: list[str] | None = None) -> None:
 
     import lerobot_vgdp  # noqa: F401  (registers the policy type and the point-cloud step)
     from lerobot_vgdp.geometry.atomic_io import write_json_atomically
-    from lerobot_vgdp.policy.offline import dataset_windows
+    from lerobot_vgdp.policy.offline import (
+        dataset_windows,
+        episode_starts,
+        evenly_spaced,
+        load_checkpoint,
+        open_dataset,
+    )
     from lerobot_vgdp.policy.reliance import measure_reliance
 
-    windows = dataset_windows(args.checkpoint, args.dataset_root, args.repo_id, args.frames)
-    reliance = measure_reliance(windows.policy, windows.window, seed=args.seed)
-    config = windows.policy.config
+    checkpoint = load_checkpoint(args.checkpoint)
+    dataset = open_dataset(checkpoint, args.dataset_root, args.repo_id)
+    spread, starts = evenly_spaced(dataset, args.frames), episode_starts(dataset)
+    reliance = measure_reliance(checkpoint.policy, dataset_windows(checkpoint, dataset, spread).window, args.seed)
+    at_start = measure_reliance(checkpoint.policy, dataset_windows(checkpoint, dataset, starts).window, args.seed)
+    config = checkpoint.policy.config
     result = {
         **asdict(reliance),
+        "at_episode_start": asdict(at_start),
         "run_id": args.run_id,
         "checkpoint": str(args.checkpoint),
         "dataset": str(args.dataset_root),

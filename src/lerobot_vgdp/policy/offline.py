@@ -1,7 +1,8 @@
 """A checkpoint on dataset frames, offline: the observation windows it sees, and its action error on them.
 
-:func:`dataset_windows` loads evenly spaced frames of a LeRobotDataset as the policy sees them in training
-(``n_obs_steps`` frames each, through the checkpoint's own preprocessor) with their demonstrated action chunks.
+:func:`dataset_windows` loads frames of a LeRobotDataset (evenly spaced, or every episode's first) as the policy
+sees them in training (``n_obs_steps`` frames each, through the checkpoint's own preprocessor) with their
+demonstrated action chunks.
 :func:`action_errors` compares the executed chunk the policy predicts with the demonstrated one, next to two
 references computed on the same frames: the dataset's mean action, and the untrained network of the same config.
 Used by ``vgdp-reliance`` and ``make demo``.
@@ -21,8 +22,41 @@ from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
 
 @dataclass
+class Checkpoint:
+    """A saved policy with the processors it was trained with."""
+
+    policy: VGDPPolicy
+    preprocessor: object
+    postprocessor: object
+
+
+def load_checkpoint(path: Path) -> Checkpoint:
+    policy = VGDPPolicy.from_pretrained(path).eval()
+    preprocessor, postprocessor = make_pre_post_processors(policy.config, pretrained_path=str(path))
+    return Checkpoint(policy, preprocessor, postprocessor)
+
+
+def open_dataset(checkpoint: Checkpoint, dataset_root: Path, repo_id: str) -> LeRobotDataset:
+    """The dataset with the checkpoint's observation window and action chunk per item, as in training."""
+    meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
+    return LeRobotDataset(repo_id, root=dataset_root,
+                          delta_timestamps=resolve_delta_timestamps(checkpoint.policy.config, meta))
+
+
+def evenly_spaced(dataset: LeRobotDataset, frames: int) -> list[int]:
+    if not 0 < frames <= len(dataset):
+        raise ValueError(f"frames must be in 1..{len(dataset)} (the frames of {dataset.root}), got {frames}.")
+    return torch.linspace(0, len(dataset) - 1, frames).round().long().tolist()
+
+
+def episode_starts(dataset: LeRobotDataset) -> list[int]:
+    """The first frame of every episode: where the policy must read the scene, the state being the same."""
+    return [index for index, frame in enumerate(dataset.hf_dataset["frame_index"]) if int(frame) == 0]
+
+
+@dataclass
 class DatasetWindows:
-    """Evenly spaced frames of a dataset, ready for a checkpoint.
+    """Frames of a dataset, ready for a checkpoint.
 
     Args:
         policy: The checkpoint, in eval mode.
@@ -41,24 +75,18 @@ class DatasetWindows:
     postprocessor: object
 
 
-def dataset_windows(checkpoint: Path, dataset_root: Path, repo_id: str, frames: int) -> DatasetWindows:
-    """Loads ``frames`` evenly spaced frames of the dataset at ``dataset_root`` for the checkpoint."""
-    policy = VGDPPolicy.from_pretrained(checkpoint).eval()
-    preprocessor, postprocessor = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
-    meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
-    dataset = LeRobotDataset(repo_id, root=dataset_root, delta_timestamps=resolve_delta_timestamps(policy.config, meta))
-    if not 0 < frames <= len(dataset):
-        raise ValueError(f"frames must be in 1..{len(dataset)} (the frames of {dataset_root}), got {frames}.")
-    indices = torch.linspace(0, len(dataset) - 1, frames).round().long().tolist()
+def dataset_windows(checkpoint: Checkpoint, dataset: LeRobotDataset, indices: list[int]) -> DatasetWindows:
+    """The dataset items at ``indices`` through the checkpoint's preprocessor, with their demonstrated chunks."""
     batch = torch.utils.data.default_collate([dataset[i] for i in indices])
-    window = preprocessor({key: value for key, value in batch.items() if key.startswith("observation.")})
-    start, length = policy.config.n_obs_steps - 1, policy.config.n_action_steps
+    window = checkpoint.preprocessor({key: value for key, value in batch.items() if key.startswith("observation.")})
+    config = checkpoint.policy.config
+    start, length = config.n_obs_steps - 1, config.n_action_steps
     return DatasetWindows(
-        policy=policy, window=window,
+        policy=checkpoint.policy, window=window,
         actions=batch[ACTION][:, start : start + length],
         valid=~batch["action_is_pad"][:, start : start + length],
-        mean_action=torch.as_tensor(meta.stats[ACTION]["mean"], dtype=torch.float32),
-        postprocessor=postprocessor,
+        mean_action=torch.as_tensor(dataset.meta.stats[ACTION]["mean"], dtype=torch.float32),
+        postprocessor=checkpoint.postprocessor,
     )
 
 

@@ -142,6 +142,8 @@ def _run_summary(record: RunRecord) -> dict:
     }
     if record.reliance is not None:
         summary["reliance"] = {key: record.reliance.get(key) for key in RELIANCE_KEYS}
+        start = record.reliance.get("at_episode_start") or {}
+        summary["reliance"]["at_episode_start"] = {key: start.get(key) for key in RELIANCE_KEYS} if start else None
         summary["reliance"]["removal"] = record.reliance.get("removal")
     return summary
 

@@ -157,18 +157,21 @@ def reliance_table(report: dict) -> list[str]:
     rows = []
     for run in runs:
         reliance = run["reliance"]
+        start = reliance.get("at_episode_start") or {}
         rows.append([run["policy"], run["task"], f"L{run['level']}",
                      *(_number(reliance.get(key)) for key in ("rgb", "geometry", "vision", "state", "noise")),
+                     *(_number(start.get(key)) for key in ("vision", "state", "noise")),
                      ", ".join(f"{k}: {v.replace('_', ' ')}" for k, v in (reliance.get("removal") or {}).items())])
-    header = ["policy", "task", "level", "RGB", "geometry", "all camera", "state", "noise draw", "RGB/geometry/state "
-              "removed by"]
+    header = ["policy", "task", "level", "RGB", "geometry", "all camera", "state", "noise draw",
+              "all camera (start)", "state (start)", "noise draw (start)", "RGB/geometry/state removed by"]
     return ["### Modality reliance", "",
             "RMS change of the executed action chunk (normalized actions, [-1, 1]) on held-out episodes when a "
             "branch is removed, from the same diffusion noise: RGB, geometry and state one at a time (by the absent "
             "token where modality dropout trained it, else by the branch's mean feature), `all camera` every camera "
             "branch at once by its mean feature (comparable across variants); `noise draw` is the change from "
             "another noise draw with every branch present. A branch far below the noise draw barely steers the "
-            "policy.", "", *_table(header, rows)]
+            "policy. `(start)`: the same on the first frame of each held-out episode, where the robot state is the "
+            "same in every episode and only the camera tells the scenes apart.", "", *_table(header, rows)]
 
 
 def training_table(report: dict) -> list[str]:
