@@ -33,7 +33,15 @@ from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyStepError
 from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
 from lerobot_vgdp.study.readme import readme_section, update_readme
-from lerobot_vgdp.study.report import build_report, load_results, load_runs, report_markdown, write_report
+from lerobot_vgdp.study.report import (
+    EVAL_INFO,
+    build_report,
+    cell_dir,
+    load_results,
+    load_runs,
+    report_markdown,
+    write_report,
+)
 from lerobot_vgdp.study.runner import StudyCellError, StudyConfig, run_study
 
 
@@ -89,10 +97,19 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> StudyC
         parser.error(str(error))
 
 
-def _preset_name(output_dir: Path) -> str:
-    """The preset a results folder was made by (its ``study.json``), else the folder's name."""
+def _study_record(output_dir: Path) -> dict | None:
+    """The preset a results folder was made by (its ``study.json``), if a preset made it."""
     study = output_dir / STUDY_FILE
-    return json.loads(study.read_text())["name"] if study.is_file() else output_dir.name
+    return json.loads(study.read_text()) if study.is_file() else None
+
+
+def _pending_cells(output_dir: Path, study: dict | None) -> list[str]:
+    """The preset's cells (policy, task, level, split) without an ``eval_info.json`` yet."""
+    if study is None:
+        return []
+    return [f"{policy} {task} L{level} {split}" for task in study["tasks"] for level in study["levels"]
+            for policy in study["policies"] for split in study["splits"]
+            if not (cell_dir(output_dir / "runs", policy, task, level, split) / EVAL_INFO).is_file()]
 
 
 def _report(output_dir: Path, readme: Path | None = None, preset_name: str | None = None) -> None:
@@ -104,7 +121,9 @@ def _report(output_dir: Path, readme: Path | None = None, preset_name: str | Non
     if readme is not None:
         shown_dir = os.path.relpath(output_dir.resolve(), readme.resolve().parent)
         try:
-            section = readme_section(report, preset_name or _preset_name(output_dir), shown_dir, output_dir)
+            study = _study_record(output_dir)
+            name = preset_name or (study["name"] if study else output_dir.name)
+            section = readme_section(report, name, shown_dir, output_dir, _pending_cells(output_dir, study))
             update_readme(readme, section)
         except (OSError, ValueError) as error:
             raise SystemExit(f"--readme {readme}: {error}") from error

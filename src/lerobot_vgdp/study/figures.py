@@ -96,7 +96,8 @@ def reliance_plot(report: dict, path: Path) -> Path | None:
     width = 0.2
     for offset, branch in zip((-1.5 * width, -0.5 * width, 0.5 * width, 1.5 * width), BRANCH_COLORS, strict=True):
         values = [float("nan") if run["reliance"].get(branch) is None else run["reliance"][branch] for run in runs]
-        axis.bar([i + offset for i in range(len(runs))], values, width, label=branch, color=BRANCH_COLORS[branch])
+        label = "all camera" if branch == "vision" else branch
+        axis.bar([i + offset for i in range(len(runs))], values, width, label=label, color=BRANCH_COLORS[branch])
     axis.scatter(range(len(runs)), [run["reliance"]["noise"] for run in runs], marker="_", s=500, color="black",
                  label="noise draw", zorder=3)
     axis.set_xticks(range(len(runs)), [f"{run['policy']}\nL{run['level']}" for run in runs], fontsize="small")

@@ -27,6 +27,8 @@ def where_vgdp_does_not_win(report: dict) -> list[str]:
     overlap (then the difference is within what 50 episodes can resolve)."""
     vgdp = _vgdp_policy(report)
     cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
+    if not any(policy != vgdp for policy, *_ in cells):
+        return ["- no other policy has been measured yet."]
     lines = []
     for (policy, task, level, split), cell in sorted(cells.items()):
         own = cells.get((vgdp, task, level, split))
@@ -59,7 +61,7 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
         "- Demonstrations per task × level (scripted expert, IID scenes): "
         + ", ".join(f"{e} episodes / {f} frames at {s}×{s}" for e, f, s in datasets),
         f"- Training: {', '.join(map(str, steps))} steps per policy, same demonstrations, seed and budget for every "
-        f"variant; {hours:.1f} CPU-hours of training in all",
+        f"variant; {hours:.1f} wall-clock hours of training in all",
         f"- Evaluation: {'/'.join(map(str, episodes))} episodes per level × split (`lerobot-eval`)",
         f"- Hardware: {'; '.join(hardware) or 'not recorded'}"
         + (f"; {'/'.join(map(str, threads))} thread(s) per training process" if threads else ""),
@@ -86,8 +88,9 @@ def _eval_command(report_dir: Path, report: dict) -> list[str]:
     return []
 
 
-def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path) -> str:
-    """The generated results section (between the markers), from a report of ``build_report``."""
+def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path, pending: list[str] = ()) -> str:
+    """The generated results section (between the markers), from a report of ``build_report``; ``pending`` names
+    the study's cells that have no result yet."""
     losses = where_vgdp_does_not_win(report)
     lines = [BEGIN, "## Results", "", *_setup_lines(report, preset, output_dir)]
     for task in report["tasks"]:
@@ -95,9 +98,8 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path)
     lines += ["**Where VGDP does not win** (another policy's success is at least VGDP's):", "",
               *(losses or ["- nowhere in this study: VGDP has the highest success in every cell."]), ""]
     lines += [*reliance_table(report), *training_table(report)]
-    if report["missing"]:
-        lines += [f"Still running: {len(report['missing'])} cells have no result yet ("
-                  + ", ".join(f"{m['policy']} L{m['level']} {m['split']}" for m in report["missing"]) + ").", ""]
+    if pending:
+        lines += [f"**Study in progress**: {len(pending)} cells have no result yet ({', '.join(pending)}).", ""]
     lines += [f"![Success per policy]({output_dir}/plots/success.png)", "", *_eval_command(report_dir, report),
               f"Full report: [`{output_dir}/report.md`]({output_dir}/report.md).", END]
     return "\n".join(lines)
