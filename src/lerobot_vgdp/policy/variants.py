@@ -114,6 +114,14 @@ class _SingleStreamEncoder(ObservationEncoder):
     def fuse_modalities(self, branches, rgb_absent, geometry_absent) -> Tensor:
         return branches[self.branch]
 
+    def check_usable(self, rgb_absent: Tensor, geometry_absent: Tensor) -> list[str]:
+        if (rgb_absent if self.branch == "rgb" else geometry_absent).any():
+            raise ValueError(self.missing_input_message())
+        return []
+
+    def missing_input_message(self) -> str:
+        raise NotImplementedError
+
 
 @register_variant("rgb")
 class RGBEncoder(_SingleStreamEncoder):
@@ -122,10 +130,11 @@ class RGBEncoder(_SingleStreamEncoder):
     modalities = frozenset({"rgb"})
     feature_branches = ("rgb",)
     branch = "rgb"
+    image_channels = 3
 
     def __init__(self, config):
         super().__init__(config)
-        self.image_encoder = self.make_image_encoder()
+        self.image_encoder = self.make_image_encoder(in_channels=self.image_channels)
         self.modality_dim = ResNetImageEncoder.feature_dim
 
     @classmethod
@@ -135,12 +144,8 @@ class RGBEncoder(_SingleStreamEncoder):
     def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         return {"rgb": self.encode_images(batch[self.config.rgb_key])}
 
-    def check_usable(self, rgb_absent: Tensor, geometry_absent: Tensor) -> list[str]:
-        if rgb_absent.any():
-            raise ValueError(
-                f"encoder={self.config.encoder!r} needs a valid `{self.config.rgb_key}` image in every frame."
-            )
-        return []
+    def missing_input_message(self) -> str:
+        return f"encoder={self.config.encoder!r} needs a valid `{self.config.rgb_key}` image in every frame."
 
 
 @register_variant("rgbd")
@@ -148,11 +153,7 @@ class RGBDEncoder(RGBEncoder):
     """A 4-channel ResNet-18 on RGB + depth (depth in metres scaled by ``max_depth_m`` into [0, 1])."""
 
     modalities = frozenset({"rgb", "depth"})
-
-    def __init__(self, config):
-        ObservationEncoder.__init__(self, config)
-        self.image_encoder = self.make_image_encoder(in_channels=4)
-        self.modality_dim = ResNetImageEncoder.feature_dim
+    image_channels = 4
 
     @classmethod
     def describe(cls, config) -> str:
@@ -184,9 +185,5 @@ class PointCloudEncoder(_SingleStreamEncoder):
     def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         return {"geometry": self.encode_points(batch[POINTCLOUD_KEY])}
 
-    def check_usable(self, rgb_absent: Tensor, geometry_absent: Tensor) -> list[str]:
-        if geometry_absent.any():
-            raise ValueError(
-                f"encoder='pointcloud' needs points in the crop box from `{self.config.resolved_depth_key}`."
-            )
-        return []
+    def missing_input_message(self) -> str:
+        return f"encoder='pointcloud' needs points in the crop box from `{self.config.resolved_depth_key}`."
