@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from safetensors.torch import load_file, save_file
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
@@ -91,9 +92,31 @@ def test_lerobot_train_then_from_pretrained_acts(tmp_path):
     assert errors["trained"] != errors["untrained"] and all(v >= 0 for v in errors.values())
 
 
+def test_resumed_training_replays_the_uninterrupted_run(tmp_path):
+    write_tabletop_dataset(tmp_path / "data", episodes=2, frames=12, size=32)
+    uninterrupted = train(tmp_path / "data", "local/vgdp_tabletop", tmp_path / "whole", steps=4,
+                          extra=["--save_freq=2"])
+    train(tmp_path / "data", "local/vgdp_tabletop", tmp_path / "resumed", steps=2)
+    run_cli("lerobot-train", f"--config_path={tmp_path / 'resumed/checkpoints/last/pretrained_model/train_config.json'}",
+            "--resume=true", "--steps=4", "--save_freq=4")
+    resumed = tmp_path / "resumed" / "checkpoints" / "last" / "pretrained_model"
+    assert (resumed.parent.parent / "000004").is_dir()
+    weights = [load_file(path / "model.safetensors") for path in (uninterrupted, resumed)]
+    assert weights[0].keys() == weights[1].keys()
+    for key in weights[0]:
+        torch.testing.assert_close(weights[1][key], weights[0][key], rtol=0, atol=0, msg=key)
+    # Not trivially equal: the two halves of the uninterrupted run moved the weights.
+    halfway = load_file(tmp_path / "whole" / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors")
+    assert any(not torch.equal(halfway[key], weights[0][key]) for key in halfway if key.startswith("model."))
+
+
 def as_saved_before_the_depth_and_shape_steps(checkpoint: Path) -> None:
     """Rewrites a checkpoint into the layout of an older release: no depth → metres step (the cloud step
-    converted mm itself), no shape-check step, and a config.json without the newer fields."""
+    converted mm itself), no shape-check step, a config.json without the newer fields and weights without the
+    training-randomness buffers."""
+    weights = load_file(checkpoint / "model.safetensors")
+    save_file({k: v for k, v in weights.items() if not k.startswith("training_randomness.")},
+              checkpoint / "model.safetensors")
     config = json.loads((checkpoint / "config.json").read_text())
     for newer in ("prediction_type", "allow_depth_resize"):
         del config[newer]

@@ -326,3 +326,28 @@ def test_observations_of_another_shape_are_rejected_naming_key_expected_and_rece
            "observation.state": torch.zeros(7)}
     with pytest.raises(InputShapeError, match=r"`observation.state`.* received \(7,\)"):
         loaded(raw)
+
+
+def test_training_forwards_draw_from_the_saved_randomness_not_the_global_rng(tmp_path):
+    torch.manual_seed(0)
+    policy = VGDPPolicy(small_config()).train()
+    batch = training_batch(policy.config)
+    first = policy.forward(batch)[0]
+    policy.save_pretrained(tmp_path)
+    second = policy.forward(batch)[0]
+    assert not torch.isclose(first, second)  # each forward draws new noise, dropout and crops
+
+    torch.manual_seed(123)
+    global_state = torch.get_rng_state()
+    resumed = VGDPPolicy.from_pretrained(tmp_path).train()
+    torch.set_rng_state(global_state)
+    torch.testing.assert_close(resumed.forward(batch)[0], second)
+    assert torch.equal(torch.get_rng_state(), global_state)  # the global RNG is left as it was
+
+
+def test_truncated_weights_file_is_named_in_the_error(tmp_path):
+    VGDPPolicy(small_config()).save_pretrained(tmp_path)
+    weights = tmp_path / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])
+    with pytest.raises(ValueError, match=rf"`{weights}` are incomplete or corrupt"):
+        VGDPPolicy.from_pretrained(tmp_path)

@@ -17,6 +17,7 @@ import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.policies.utils import populate_queues
 from lerobot.utils.constants import ACTION, OBS_STATE
+from safetensors import SafetensorError
 from torch import Tensor, nn
 
 from lerobot_vgdp.diffusion_head import DiffusionHead
@@ -25,6 +26,7 @@ from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
 from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
+from lerobot_vgdp.policy.training_rng import TrainingRandomness
 
 RGB_VALID_KEY = "vgdp.rgb_is_valid"
 
@@ -73,16 +75,38 @@ class VGDPPolicy(PreTrainedPolicy):
         self.model = VGDPModel(config)
         self.ema_model = copy.deepcopy(self.model).requires_grad_(False) if config.use_ema else None
         self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
+        self.training_randomness = TrainingRandomness()
         self._reported_missing: set[str] = set()
         self._input_shapes = expected_shapes(config.input_features)
         self.reset()
+
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """LeRobot's loader, with an error that names the file when it is truncated or not a safetensors file."""
+        try:
+            return super()._load_as_safetensor(model, model_file, map_location, strict)
+        except SafetensorError as error:
+            raise ValueError(
+                f"The checkpoint weights `{model_file}` are incomplete or corrupt ({error}); copy or download "
+                "the checkpoint again."
+            ) from error
 
     # ------------------------------------------------------------------ training
     def get_optim_params(self):
         return self.model.parameters()
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        """Training loss on a dataset batch of (B, n_obs_steps, ...) observations and (B, horizon, A) actions."""
+        """Training loss on a dataset batch of (B, n_obs_steps, ...) observations and (B, horizon, A) actions.
+
+        In training mode every random draw (noise, timesteps, dropout, crop) comes from `TrainingRandomness`,
+        so a run resumed from a checkpoint replays the uninterrupted one.
+        """
+        if not self.training:
+            return self._loss(batch)
+        with self.training_randomness.next_forward(batch[OBS_STATE].device):
+            return self._loss(batch)
+
+    def _loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         self._check_training_batch(batch)
         batch = self.with_validity(batch)
         rgb_absent, geometry_absent = self.absent_branches(batch)
