@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 import torch
-from safetensors.torch import load_file, save_file
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
+from safetensors.torch import load_file, save_file
 from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
 
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
@@ -96,10 +96,9 @@ def test_resumed_training_replays_the_uninterrupted_run(tmp_path):
     write_tabletop_dataset(tmp_path / "data", episodes=2, frames=12, size=32)
     uninterrupted = train(tmp_path / "data", "local/vgdp_tabletop", tmp_path / "whole", steps=4,
                           extra=["--save_freq=2"])
-    train(tmp_path / "data", "local/vgdp_tabletop", tmp_path / "resumed", steps=2)
-    run_cli("lerobot-train", f"--config_path={tmp_path / 'resumed/checkpoints/last/pretrained_model/train_config.json'}",
-            "--resume=true", "--steps=4", "--save_freq=4")
-    resumed = tmp_path / "resumed" / "checkpoints" / "last" / "pretrained_model"
+    resumed = train(tmp_path / "data", "local/vgdp_tabletop", tmp_path / "resumed", steps=2)
+    run_cli("lerobot-train", f"--config_path={resumed / 'train_config.json'}", "--resume=true", "--steps=4",
+            "--save_freq=4")
     assert (resumed.parent.parent / "000004").is_dir()
     weights = [load_file(path / "model.safetensors") for path in (uninterrupted, resumed)]
     assert weights[0].keys() == weights[1].keys()

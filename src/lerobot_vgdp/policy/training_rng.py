@@ -40,7 +40,9 @@ class TrainingRandomness(nn.Module):
         """Runs the block under the RNG of the next training forward, then restores the global RNG."""
         draw = (self.seed.item() + self.forwards.item() + _rank() * _RANK_STRIDE) % 2**63
         device = torch.device(device)
-        cuda_index = (torch.cuda.current_device() if device.index is None else device.index) if device.type == "cuda" else None
+        cuda_index = None
+        if device.type == "cuda":
+            cuda_index = torch.cuda.current_device() if device.index is None else device.index
         with torch.random.fork_rng(devices=[] if cuda_index is None else [cuda_index], device_type="cuda"):
             torch.default_generator.manual_seed(draw)
             if cuda_index is not None:
