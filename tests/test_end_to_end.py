@@ -84,6 +84,10 @@ def test_lerobot_train_then_from_pretrained_acts(tmp_path):
     assert episode_starts(frames) == [0, 12]
     windows = dataset_windows(loaded, frames, evenly_spaced(frames, 6))
     assert windows.window[POINTCLOUD_KEY].shape == (6, 2, 256, 3) and windows.actions.shape == (6, 8, 8)
+    stats = LeRobotDataset("local/vgdp_tabletop", root=tmp_path / "data").meta.stats["action"]
+    low, high = (torch.as_tensor(stats[k], dtype=torch.float32) for k in ("min", "max"))
+    torch.testing.assert_close(windows.normalized_actions, 2 * (windows.actions - low) / (high - low) - 1,
+                               atol=1e-5, rtol=1e-5)  # the checkpoint's MIN_MAX normalization of actions
     errors = action_errors(windows)
     demonstrated = LeRobotDataset("local/vgdp_tabletop", root=tmp_path / "data").hf_dataset["action"]
     mean = torch.stack(list(demonstrated)).mean(dim=0)

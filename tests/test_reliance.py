@@ -5,7 +5,13 @@ import torch
 from policy_helpers import small_config, training_batch
 
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-from lerobot_vgdp.policy.reliance import measure_reliance, removal_method
+from lerobot_vgdp.policy.reliance import (
+    camera_features,
+    demonstrated_spread,
+    measure_reliance,
+    opening_probe_r2,
+    removal_method,
+)
 
 
 def window_of(policy: VGDPPolicy, batch_size: int = 6) -> dict[str, torch.Tensor]:
@@ -86,3 +92,33 @@ def test_single_modality_baseline_with_a_constant_feature_has_zero_reliance_on_i
     with torch.no_grad():
         head.weight.zero_()  # after the LayerNorm the DP3 feature is its (constant) bias
     assert measure_reliance(policy, window_of(policy)).geometry < 1e-5
+
+
+def test_demonstrated_spread_is_the_rms_distance_of_each_chunk_from_their_mean():
+    chunks = torch.zeros(4, 3, 2)
+    assert demonstrated_spread(chunks) == 0.0
+    chunks[:2], chunks[2:] = 0.5, -0.5
+    assert demonstrated_spread(chunks) == pytest.approx(0.5)
+    chunks[0, 0, 0] = 0.5 + 12 * 0.1  # one action of one chunk off by 1.2: its chunk's RMS grows
+    assert demonstrated_spread(chunks) > 0.5
+
+
+def test_opening_probe_finds_a_linear_readout_and_not_noise():
+    generator = torch.Generator().manual_seed(0)
+    scene = torch.randn(40, 3, generator=generator)  # e.g. a box pose, seen through a wide feature
+    features = scene @ torch.randn(3, 64, generator=generator) + 0.01 * torch.randn(40, 64, generator=generator)
+    linear = torch.einsum("ns,sab->nab", scene, torch.randn(3, 3, 2, generator=generator))
+    assert opening_probe_r2(features, linear, ridge=1e-2) > 0.99
+    unrelated = torch.randn(40, 3, 2, generator=generator)
+    assert opening_probe_r2(features, unrelated) < 0.1
+
+
+def test_camera_features_are_what_the_head_is_conditioned_on():
+    policy = policy_of()
+    window = window_of(policy)
+    features = camera_features(policy, window)
+    encoder = policy.model.observation_encoder
+    validity = policy.with_validity(window)
+    conditioning = encoder(validity, *policy.absent_branches(validity)).view(6, policy.config.n_obs_steps, -1)
+    state_width = encoder.state_encoder.feature_dim
+    torch.testing.assert_close(features, conditioning[..., state_width:].flatten(start_dim=1))

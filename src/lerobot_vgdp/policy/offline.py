@@ -15,6 +15,8 @@ import torch
 from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.policies.factory import make_pre_post_processors
+from lerobot.processor import NormalizerProcessorStep, TransitionKey
+from lerobot.processor.converters import create_transition
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
@@ -62,6 +64,7 @@ class DatasetWindows:
         policy: The checkpoint, in eval mode.
         window: Preprocessed observations, (frames, n_obs_steps, ...) each.
         actions: Demonstrated actions of the executed chunk, (frames, n_action_steps, A), in the dataset's units.
+        normalized_actions: The same through the checkpoint's action normalization (the policy's output space).
         valid: (frames, n_action_steps) bool, False where the chunk runs past the end of its episode.
         mean_action: The dataset's mean action (A,).
         postprocessor: The checkpoint's postprocessor (unnormalizes actions).
@@ -70,6 +73,7 @@ class DatasetWindows:
     policy: VGDPPolicy
     window: dict[str, Tensor]
     actions: Tensor
+    normalized_actions: Tensor
     valid: Tensor
     mean_action: Tensor
     postprocessor: object
@@ -81,13 +85,20 @@ def dataset_windows(checkpoint: Checkpoint, dataset: LeRobotDataset, indices: li
     window = checkpoint.preprocessor({key: value for key, value in batch.items() if key.startswith("observation.")})
     config = checkpoint.policy.config
     start, length = config.n_obs_steps - 1, config.n_action_steps
+    actions = batch[ACTION][:, start : start + length]
     return DatasetWindows(
-        policy=checkpoint.policy, window=window,
-        actions=batch[ACTION][:, start : start + length],
+        policy=checkpoint.policy, window=window, actions=actions,
+        normalized_actions=_normalized(checkpoint, actions),
         valid=~batch["action_is_pad"][:, start : start + length],
         mean_action=torch.as_tensor(dataset.meta.stats[ACTION]["mean"], dtype=torch.float32),
         postprocessor=checkpoint.postprocessor,
     )
+
+
+def _normalized(checkpoint: Checkpoint, actions: Tensor) -> Tensor:
+    """Actions through the normalizer step of the checkpoint's preprocessor (the stats it was trained with)."""
+    normalizer = next(step for step in checkpoint.preprocessor.steps if isinstance(step, NormalizerProcessorStep))
+    return normalizer(create_transition(action=actions))[TransitionKey.ACTION]
 
 
 def _chunk_error(predicted: Tensor, windows: DatasetWindows) -> float:

@@ -20,6 +20,16 @@ steers the policy. A branch a variant does not have is ``None``.
 the actions depend on what the camera sees at all, as against the robot state. It is the number to compare across
 variants: VGDP trained with modality dropout learns to act on either camera branch alone, so removing one (by its
 absent token) can cost little although the policy does use the camera.
+
+``demonstrated`` (:func:`demonstrated_spread`) is the same distance between each demonstrated chunk and
+their mean. On the episodes' first frames, where the robot state is the same for every episode and only the scene
+differs, it is what the camera has to explain: a policy that reads the scene moves its chunk by about as much when
+the camera is replaced by its mean (``vision``); one that ignores it plays the same opening everywhere.
+
+:func:`opening_probe_r2` asks where such a policy loses the scene: whether its camera feature (what the fusion
+hands to the diffusion head) at the episodes' first frames predicts the demonstrated opening chunk linearly
+(ridge regression, leave-one-episode-out R²). A high R² with a low ``vision`` means the encoder sees the scene and
+the head does not act on it.
 """
 
 from dataclasses import dataclass
@@ -109,3 +119,36 @@ def measure_reliance(policy: VGDPPolicy, window: dict[str, Tensor], seed: int = 
         noise=_chunk_distance(full, sample(branches, rgb_absent, geometry_absent, other_noise)),
         removal=removal, frames=batch_size,
     )
+
+
+def demonstrated_spread(chunks: Tensor) -> float:
+    """``demonstrated``: mean RMS distance of demonstrated (B, n_action_steps, A) normalized chunks from their mean."""
+    return _chunk_distance(chunks, chunks.mean(dim=0, keepdim=True).expand_as(chunks))
+
+
+
+@torch.no_grad()
+def camera_features(policy: VGDPPolicy, window: dict[str, Tensor]) -> Tensor:
+    """The fused camera feature the diffusion head is conditioned on, (B, n_obs_steps * width)."""
+    policy.eval()
+    window = policy.with_validity(window)
+    encoder = policy.inference_model.observation_encoder
+    rgb_absent, geometry_absent = policy.absent_branches(window)
+    return encoder.fuse_modalities(encoder.encode_branches(window), rgb_absent, geometry_absent).flatten(start_dim=1)
+
+
+def opening_probe_r2(features: Tensor, targets: Tensor, ridge: float = 10.0) -> float:
+    """Leave-one-out R² of ridge regression from standardized ``features`` (N, F) to ``targets`` (N, ...)."""
+    targets = targets.flatten(start_dim=1).double()
+    features = features.double()
+    predictions = torch.empty_like(targets)
+    for held_out in range(features.shape[0]):
+        keep = torch.arange(features.shape[0]) != held_out
+        mean, std = features[keep].mean(dim=0), features[keep].std(dim=0).clamp_min(1e-6)
+        inputs, target_mean = (features[keep] - mean) / std, targets[keep].mean(dim=0)
+        # Dual form: N x N instead of F x F, as there are far fewer episodes than feature dimensions.
+        kernel = inputs @ inputs.T + ridge * torch.eye(inputs.shape[0], dtype=inputs.dtype)
+        weights = torch.linalg.solve(kernel, targets[keep] - target_mean)
+        predictions[held_out] = ((features[held_out] - mean) / std) @ inputs.T @ weights + target_mean
+    residual = (predictions - targets).pow(2).sum()
+    return 1.0 - (residual / (targets - targets.mean(dim=0)).pow(2).sum()).item()

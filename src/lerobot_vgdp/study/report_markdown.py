@@ -160,10 +160,12 @@ def reliance_table(report: dict) -> list[str]:
         start = reliance.get("at_episode_start") or {}
         rows.append([run["policy"], run["task"], f"L{run['level']}",
                      *(_number(reliance.get(key)) for key in ("rgb", "geometry", "vision", "state", "noise")),
-                     *(_number(start.get(key)) for key in ("vision", "state", "noise")),
+                     *(_number(start.get(key)) for key in ("vision", "demonstrated", "state", "noise")),
+                     _number(reliance.get("opening_probe_r2"), 2),
                      ", ".join(f"{k}: {v.replace('_', ' ')}" for k, v in (reliance.get("removal") or {}).items())])
     header = ["policy", "task", "level", "RGB", "geometry", "all camera", "state", "noise draw",
-              "all camera (start)", "state (start)", "noise draw (start)", "RGB/geometry/state removed by"]
+              "all camera (start)", "demonstrated (start)", "state (start)", "noise draw (start)",
+              "opening probe R²", "RGB/geometry/state removed by"]
     return ["### Modality reliance", "",
             "RMS change of the executed action chunk (normalized actions, [-1, 1]) on held-out episodes when a "
             "branch is removed, from the same diffusion noise: RGB, geometry and state one at a time (by the absent "
@@ -171,7 +173,13 @@ def reliance_table(report: dict) -> list[str]:
             "branch at once by its mean feature (comparable across variants); `noise draw` is the change from "
             "another noise draw with every branch present. A branch far below the noise draw barely steers the "
             "policy. `(start)`: the same on the first frame of each held-out episode, where the robot state is the "
-            "same in every episode and only the camera tells the scenes apart.", "", *_table(header, rows)]
+            "same in every episode and only the camera tells the scenes apart; `demonstrated (start)` is how far the "
+            "demonstrated opening chunks lie from their mean there, the spread the camera has to explain: a policy "
+            "whose `all camera (start)` is far below it plays much the same opening in every scene. `opening probe "
+            "R²`: how well the camera feature the diffusion head receives predicts the demonstrated opening at those "
+            "first frames (and the training episodes'), linearly, leave one episode out: high R² with a low "
+            "`all camera (start)` means the encoder sees the scene and the head does not act on it.", "",
+            *_table(header, rows)]
 
 
 def training_table(report: dict) -> list[str]:
