@@ -24,6 +24,7 @@ def test_level_2_dataset_has_depth_camera_metadata_and_per_frame_extrinsics(tmp_
     assert depth_info["camera_intrinsics"] == CameraIntrinsics.from_fovy(45.0, 64, 64).to_dict()
     assert np.array(depth_info["camera_extrinsics"]).shape == (4, 4)
     assert depth_info["workspace_bounds"] == [list(corner) for corner in WORKSPACE_BOUNDS]
+    assert depth_info["depth_noise"] == {"name": "none"}  # perfect depth, recorded as such
 
     dataset = LeRobotDataset("local/test", root=root, video_backend="pyav")
     assert dataset.meta.total_episodes == 2 and dataset.fps == 10
@@ -83,3 +84,16 @@ def test_interrupted_run_leaves_no_staging_folder_and_stale_ones_are_swept(tmp_p
     other.mkdir()
     assert generate.remove_stale_staging(tmp_path / "demos") == [stale]
     assert sorted(p.name for p in tmp_path.iterdir()) == [".demos.incomplete-alive", ".demos_other.incomplete-x"]
+
+
+def test_depth_noise_is_recorded_in_the_dataset_meta_and_reaches_its_depth(tmp_path):
+    root = tmp_path / "noisy"
+    main(["--task=close_box", "--level=0", "--episodes=1", f"--root={root}", "--image-size=32", "--depth-noise=heavy"])
+    info = json.loads((root / "meta" / "info.json").read_text())
+    noise = info["features"][DEPTH_KEY]["info"]["depth_noise"]
+    assert noise["name"] == "heavy" and noise["split"] == "iid" and noise["parameters"]["sigma_at_1m_m"] == 0.01
+    depth_mm = LeRobotDataset("local/test", root=root, video_backend="pyav")[0][DEPTH_KEY].numpy()
+    # a missing pixel (0) is stored at the encoder's depth_min (100 mm): far in front of the 1.4 m away scene
+    assert (depth_mm <= 100.0).mean() > 0.05
+    with pytest.raises(SystemExit):
+        main(["--task=close_box", "--level=0", "--episodes=1", f"--root={tmp_path / 'x'}", "--depth-noise=kinect"])

@@ -155,6 +155,8 @@ def test_smoke_study_killed_mid_run_resumes_without_redoing_finished_work(tmp_pa
     report = json.loads((output / "report.json").read_text())
     assert report["missing"] == [] and set(report["reliance"]) == {"vgdp/close_box/L0", "dp3/close_box/L0"}
     assert report["reliance"]["dp3/close_box/L0"]["rgb"] is None and set(report["fig1"]["points"]) == {"vgdp", "dp3"}
+    assert report["reliance"]["vgdp/close_box/L0"]["at_episode_start"]["demonstrated"] > 0  # box poses differ
+    assert report["reliance"]["vgdp/close_box/L0"]["opening_probe_r2"] <= 1.0
     assert {run["paper_row"] for run in report["runs"]} == {"VGDP", "DP3 (PC-only)"}
     markdown = (output / "report.md").read_text()
     for heading in ("Table V", "Summary (Table I)", "Table II", "Table III", "Fig. 1", "Modality reliance", "Training"):

@@ -1,11 +1,12 @@
 """Scripted-expert demonstrations of the simulated Franka RGB-D benchmark, written as a LeRobotDataset.
 
     vgdp-generate-demos --task=close_box --level=1 --split=iid --episodes=100 --root=DIR \
-        [--image-size 128] [--seed 0] [--repo-id local/vgdp_close_box_l1_iid]
+        [--image-size 128] [--seed 0] [--repo-id local/vgdp_close_box_l1_iid] [--depth-noise realsense]
 
 The dataset holds ``observation.images.front`` (RGB video), ``observation.images.front_depth`` (LeRobot's depth
 video, metres in, ``info.is_depth_map: true``, camera intrinsics/extrinsics and the point-cloud crop box
-``workspace_bounds`` in its ``info``), at level 2 also
+``workspace_bounds`` in its ``info``, and ``depth_noise``: the sensor error model the depth was recorded with,
+``{"name": "none"}`` for perfect depth), at level 2 also
 ``observation.front_extrinsics`` (16 floats, the episode's camera → robot-base pose, row-major), and
 ``observation.state``, ``action``, ``task``. Only successful episodes are kept. The dataset is written into a
 temporary folder next to ``root`` (``.<name>.incomplete-*``, holding this tool's ``owner.pid``) and renamed at
@@ -25,9 +26,10 @@ from lerobot.configs.video import DepthEncoderConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
-from lerobot_vgdp.envs.configs import DEPTH_KEY, TASK_NAMES
+from lerobot_vgdp.envs.configs import DEPTH_KEY, DEPTH_NOISE_NAMES, TASK_NAMES
 from lerobot_vgdp.franka_conventions import MOTOR_NAMES
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, camera_feature_info, extrinsics_key
+from lerobot_vgdp.sim.depth_noise import depth_noise_info
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS
 
@@ -39,9 +41,11 @@ MAX_ATTEMPTS_PER_EPISODE = 3
 OWNER_FILE = "owner.pid"
 
 
-def dataset_features(image_size: int, level: int, intrinsics: CameraIntrinsics, extrinsics: np.ndarray) -> dict:
+def dataset_features(image_size: int, level: int, intrinsics: CameraIntrinsics, extrinsics: np.ndarray,
+                     depth_noise: dict | None = None) -> dict:
     """LeRobot features of the demonstrations; ``extrinsics`` is the camera pose at the first reset (at L2, where
-    the camera moves between episodes, every frame also carries its own pose, which the policy step prefers)."""
+    the camera moves between episodes, every frame also carries its own pose, which the policy step prefers);
+    ``depth_noise`` is recorded in the depth's ``info`` (``depth_noise_info``; None = perfect depth)."""
     image_names = ["height", "width", "channels"]
     features = {
         "observation.images.front": {"dtype": "video", "shape": (image_size, image_size, 3), "names": image_names},
@@ -51,6 +55,7 @@ def dataset_features(image_size: int, level: int, intrinsics: CameraIntrinsics, 
                 "is_depth_map": True,
                 **camera_feature_info(intrinsics, extrinsics),
                 "workspace_bounds": [list(corner) for corner in WORKSPACE_BOUNDS],
+                "depth_noise": depth_noise or {"name": "none"},
             },
         },
         "observation.state": {"dtype": "float32", "shape": (8,), "names": list(MOTOR_NAMES)},
@@ -90,7 +95,7 @@ def _frame_observation(env: FrankaRGBDEnv, observation: dict) -> dict:
 
 
 def generate_demos(task: str, level: int, split: str, episodes: int, root: str | Path, image_size: int = 128,
-                   seed: int = 0, repo_id: str | None = None, fps: int = 10) -> Path:
+                   seed: int = 0, repo_id: str | None = None, fps: int = 10, depth_noise: str = "none") -> Path:
     """Write ``episodes`` successful expert episodes of one task/level/split to a LeRobotDataset at ``root``.
 
     Returns the dataset root. Raises if ``root`` already exists or the expert succeeds too rarely.
@@ -100,8 +105,9 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
     root = Path(root)
     if root.exists():
         raise FileExistsError(f"'root' {root} already exists; choose a new folder for the dataset.")
-    env = FrankaRGBDEnv(task=task, level=level, split=split, image_size=image_size, fps=fps)
-    repo_id = repo_id or f"local/vgdp_{task}_l{level}_{split}"
+    noise_info = depth_noise_info(depth_noise, split)
+    env = FrankaRGBDEnv(task=task, level=level, split=split, image_size=image_size, fps=fps, depth_noise=depth_noise)
+    repo_id = repo_id or f"local/vgdp_{task}_l{level}_{split}" + ("" if depth_noise == "none" else f"_{depth_noise}")
     root.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_staging(root)
     staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(root), dir=root.parent))
@@ -109,7 +115,8 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
     dataset = None
     try:
         env.reset(seed=seed)
-        features = dataset_features(image_size, level, env.camera.intrinsics, env.camera.extrinsics(env.data))
+        features = dataset_features(image_size, level, env.camera.intrinsics, env.camera.extrinsics(env.data),
+                                    noise_info)
         dataset = LeRobotDataset.create(
             repo_id, fps, features, root=staging / "dataset", robot_type="franka", use_videos=True,
             depth_encoder=DepthEncoderConfig(depth_min=DEPTH_MIN_M, depth_max=DEPTH_MAX_M),
@@ -123,7 +130,8 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
             with contextlib.suppress(Exception):
                 dataset.finalize()
         shutil.rmtree(staging, ignore_errors=True)
-    print(f"Wrote {episodes} successful episodes of {task} (level {level}, {split}) to {root}; "
+    noise = "" if depth_noise == "none" else f", depth noise {depth_noise}"
+    print(f"Wrote {episodes} successful episodes of {task} (level {level}, {split}{noise}) to {root}; "
           f"discarded {discarded} failed episodes.")
     return root
 
@@ -178,11 +186,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repo-id", default=None, help="default: local/vgdp_<task>_l<level>_<split>")
     parser.add_argument("--fps", type=int, default=10, help="control rate = dataset fps")
+    parser.add_argument("--depth-noise", default="none", choices=DEPTH_NOISE_NAMES,
+                        help="depth-sensor error model of the recorded depth (as --env.depth_noise)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
     generate_demos(args.task, args.level, args.split, args.episodes, args.root, args.image_size, args.seed,
-                   args.repo_id, args.fps)
+                   args.repo_id, args.fps, args.depth_noise)
 
 
 if __name__ == "__main__":

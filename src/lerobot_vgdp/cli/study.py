@@ -104,12 +104,13 @@ def _study_record(output_dir: Path) -> dict | None:
 
 
 def _pending_cells(output_dir: Path, study: dict | None) -> list[str]:
-    """The preset's cells (policy, task, level, split) without an ``eval_info.json`` yet."""
+    """The preset's cells (policy, task, level, split, depth noise) without an ``eval_info.json`` yet."""
     if study is None:
         return []
-    return [f"{policy} {task} L{level} {split}" for task in study["tasks"] for level in study["levels"]
+    return [f"{policy}{'' if noise == 'none' else '+' + noise} {task} L{level} {split}"
+            for noise in study.get("depth_noise", ["none"]) for task in study["tasks"] for level in study["levels"]
             for policy in study["policies"] for split in study["splits"]
-            if not (cell_dir(output_dir / "runs", policy, task, level, split) / EVAL_INFO).is_file()]
+            if not (cell_dir(output_dir / "runs", policy, task, level, split, noise) / EVAL_INFO).is_file()]
 
 
 def _report(output_dir: Path, readme: Path | None = None, preset_name: str | None = None) -> None:

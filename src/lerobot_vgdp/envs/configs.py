@@ -31,6 +31,8 @@ TASK_NAMES = ("close_box", "stack_cube", "insert_peg", "pick_place_butter", "pic
 # The paper's randomization levels (L0 fixed, L1 appearance and table pose, L2 also the camera) and scene splits.
 LEVELS = (0, 1, 2)
 SPLITS = ("iid", "ood")
+# Depth-sensor error models of ``--env.depth_noise`` (``lerobot_vgdp.sim.depth_noise``); "none" = perfect depth.
+DEPTH_NOISE_NAMES = ("none", "realsense", "heavy")
 
 if GYM_ID not in gym.registry:
     gym.register(id=GYM_ID, entry_point="lerobot_vgdp.sim.franka_env:FrankaRGBDEnv")
@@ -92,6 +94,9 @@ class VgdpFrankaEnv(EnvConfig):
         fps: Control rate (Hz), also the dataset fps of generated demonstrations.
         episode_length: Steps per episode; None = the task's own length.
         depth_output_unit: Unit of ``observation.images.front_depth`` given to the policy (as the training dataset's).
+        depth_noise: Depth-sensor error model applied to the rendered depth: ``"none"`` (perfect depth),
+            ``"realsense"`` (a RealSense D435-like camera) or ``"heavy"``; its strength is drawn per episode from
+            the split's pool (``lerobot_vgdp.sim.depth_noise``).
     """
 
     task: str | None = "close_box"
@@ -101,6 +106,7 @@ class VgdpFrankaEnv(EnvConfig):
     fps: int = 10
     episode_length: int | None = None
     depth_output_unit: str = "mm"
+    depth_noise: str = "none"
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -111,6 +117,8 @@ class VgdpFrankaEnv(EnvConfig):
             raise ValueError(f"--env.level must be 0, 1 or 2, got {self.level!r}.")
         if self.split not in ("iid", "ood"):
             raise ValueError(f"--env.split must be 'iid' or 'ood', got {self.split!r}.")
+        if self.depth_noise not in DEPTH_NOISE_NAMES:
+            raise ValueError(f"--env.depth_noise must be one of {list(DEPTH_NOISE_NAMES)}, got {self.depth_noise!r}.")
         size = self.image_size
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(8,)),
@@ -145,6 +153,7 @@ class VgdpFrankaEnv(EnvConfig):
             "image_size": self.image_size,
             "fps": self.fps,
             "episode_length": self.episode_length,
+            "depth_noise": self.depth_noise,
         }
 
     def get_env_processors(self):

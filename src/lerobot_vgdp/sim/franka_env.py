@@ -10,6 +10,11 @@ Observation (the keys ``lerobot.envs.utils.preprocess_observation`` maps onto th
 
 Action: float32 (8,) absolute joint targets (rad) + gripper width (m), applied by position actuators for one
 control period (1/fps s).
+
+With ``depth_noise`` other than ``"none"`` the depth is passed through the RGB-D sensor error model of
+``lerobot_vgdp.sim.depth_noise``, its strength drawn per episode from the split's pool; the noise draws come from a
+generator seeded at the end of ``reset`` from the env's RNG, so a seed gives the same scene as without noise and the
+same noisy depth every time.
 """
 
 import gymnasium as gym
@@ -17,6 +22,7 @@ import mujoco
 import numpy as np
 
 from lerobot_vgdp.sim import franka_model
+from lerobot_vgdp.sim.depth_noise import apply_depth_noise, check_depth_noise_name, sample_depth_noise
 from lerobot_vgdp.sim.expert import ScriptedExpert
 from lerobot_vgdp.sim.randomization import (
     TEXTURES,
@@ -64,21 +70,25 @@ class FrankaRGBDEnv(gym.Env):
         render_mode: Only ``"rgb_array"``.
         render_images: False skips rendering (``pixels/front`` and ``front_depth`` stay all zeros) for uses that
             need only the state, such as measuring expert success; the rest of the observation is unchanged.
+        depth_noise: Depth-sensor error model (``"none"``, ``"realsense"``, ``"heavy"``; see the module docstring).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, task: str = "close_box", level: int = 0, split: str = "iid", image_size: int = 128,
                  fps: int = 10, episode_length: int | None = None, render_mode: str = "rgb_array",
-                 render_images: bool = True):
+                 render_images: bool = True, depth_noise: str = "none"):
         self.task = get_task(task)
         check_level_and_split(level, split)
+        check_depth_noise_name(depth_noise)
         if not isinstance(image_size, int) or not 16 <= image_size <= 1024:
             raise ValueError(f"'image_size' must be an integer in [16, 1024], got {image_size!r}.")
         if render_mode != "rgb_array":
             raise ValueError(f"'render_mode' must be 'rgb_array', got {render_mode!r}.")
         self.level, self.split, self.image_size, self.fps, self.render_mode = level, split, image_size, fps, render_mode
         self.render_images = render_images
+        self.depth_noise_name = depth_noise
+        self.depth_noise, self.depth_noise_strength, self._noise_rng = None, 0.0, None
         self.metadata = {**self.metadata, "render_fps": fps}
         self.max_episode_steps = episode_length or self.task.max_steps
         self.task_description = self.task.language
@@ -115,6 +125,11 @@ class FrankaRGBDEnv(gym.Env):
         apply_variation(self.model, self.data, self.variation)
         self._place_items()
         mujoco.mj_step(self.model, self.data, nstep=SETTLE_STEPS)
+        if self.depth_noise_name != "none":  # drawn last, so the scene of a seed is the same as without noise
+            self._noise_rng = np.random.default_rng(int(self.np_random.integers(2**63)))
+            self.depth_noise, self.depth_noise_strength = sample_depth_noise(
+                self.depth_noise_name, self.split, self._noise_rng
+            )
         self.steps = 0
         return self._observation(), {"is_success": False}
 
@@ -152,6 +167,8 @@ class FrankaRGBDEnv(gym.Env):
     def _observation(self) -> dict:
         if self.render_images:
             self._rgb, depth = self.camera.render_rgbd(self.data)
+            if self.depth_noise is not None:
+                depth = apply_depth_noise(depth, self.depth_noise, self._noise_rng, rgb=self._rgb)
         else:
             depth = self._blank_depth
         return {

@@ -12,6 +12,10 @@ split, seed) and the modality-reliance diagnostic. Paths inside a preset are rel
      "reliance": {"episodes": 4, "frames": 48, "seed": 100000},
      "policies": {"vgdp": {"config": "../vgdp_cpu.json"}, "dp": {"config": "../dp_rgb_cpu.json", "args": []}}}
 
+An optional ``"depth_noise": ["none", "realsense"]`` (names of ``--env.depth_noise``, default ``["none"]``) adds
+the depth-sensor error model as an axis: every task × level × policy is trained on demonstrations recorded with
+that noise and evaluated with it.
+
 Every key is checked when the preset is loaded; an unknown or missing key is an error naming the key and the file.
 """
 
@@ -20,7 +24,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.envs.configs import LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.envs.configs import DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES
 
 # Presets that ship with the repository: <repo>/configs/study/<name>.json (this file is src/lerobot_vgdp/study/).
 PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "study"
@@ -122,6 +126,7 @@ class StudyPreset:
         demos, train, eval, reliance: The stages' settings.
         policies: Variant name → its training config; every variant gets the same demos, seed and budget.
         device: Torch device of training and evaluation.
+        depth_noise: Depth-sensor error models (``--env.depth_noise``), one more axis of the grid.
     """
 
     name: str
@@ -135,6 +140,7 @@ class StudyPreset:
     reliance: RelianceSpec = field(default_factory=RelianceSpec)
     description: str = ""
     device: str = "cpu"
+    depth_noise: tuple[str, ...] = ("none",)
 
     def to_json(self) -> dict[str, Any]:
         """The resolved preset, recorded with the results (``study.json``) to detect a changed study."""
@@ -144,6 +150,8 @@ class StudyPreset:
                    "args": list(spec.args)}
             for name, spec in self.policies.items()
         }
+        if self.depth_noise == ("none",):  # absent, as in the study.json of studies from before this axis existed
+            content.pop("depth_noise")
         return json.loads(json.dumps(content, default=str))
 
 
@@ -188,6 +196,7 @@ def load_preset(name_or_path: str | Path) -> StudyPreset:
         reliance=_section(raw, "reliance", RelianceSpec, where) if "reliance" in raw else RelianceSpec(),
         policies={name: _policy(name, spec, path.parent, where) for name, spec in policies.items()},
         device=raw.get("device", "cpu"),
+        depth_noise=_choices(raw, "depth_noise", DEPTH_NOISE_NAMES, where) if "depth_noise" in raw else ("none",),
     )
     return preset
 

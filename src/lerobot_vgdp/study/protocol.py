@@ -9,6 +9,10 @@ IID and OOD scenes and diagnosed for modality reliance on held-out episodes. Two
 - ``output_dir`` (small, committed): ``study.json`` (the preset), and per run
   ``runs/<policy>/<task>/level<L>/{train.json,<split>/eval_info.json,reliance.json}``, then the report.
 
+With a preset's ``depth_noise`` axis, a run with noise ``<n>`` other than "none" has its demonstrations recorded
+with ``vgdp-generate-demos --depth-noise=<n>`` and is evaluated with ``--env.depth_noise=<n>``; each of its folders
+above gets one more component, ``level<L>/depth_noise-<n>/``, so noise-free runs keep the layout above.
+
 Resuming: a stage whose result is in ``output_dir`` is never redone, a killed training restarts from its last
 checkpoint (``--resume=true``), and finished datasets are reused. Every result of a run carries the ``run_id``
 of the training it came from; if a later stage needs a checkpoint that this machine no longer has (a study
@@ -29,7 +33,7 @@ from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.preset import StudyPreset
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit
-from lerobot_vgdp.study.report import EVAL_INFO, RELIANCE_RESULT, TRAIN_RESULT, cell_dir
+from lerobot_vgdp.study.report import DEPTH_NOISE_DIR, EVAL_INFO, RELIANCE_RESULT, TRAIN_RESULT, run_dir
 from lerobot_vgdp.study.training_log import loss_curve, start_marker, training_attempts
 
 STUDY_FILE = "study.json"
@@ -45,9 +49,11 @@ class Run:
     policy: str
     task: str
     level: int
+    depth_noise: str = "none"
 
     def __str__(self) -> str:
-        return f"{self.policy}/{self.task}/L{self.level}"
+        noise = "" if self.depth_noise == "none" else f"/{DEPTH_NOISE_DIR}{self.depth_noise}"
+        return f"{self.policy}/{self.task}/L{self.level}{noise}"
 
 
 class Protocol:
@@ -69,24 +75,28 @@ class Protocol:
     # ------------------------------------------------------------------ layout
     def runs(self) -> list[Run]:
         p = self.preset
-        return [Run(policy, task, level) for task in p.tasks for level in p.levels for policy in p.policies]
+        return [Run(policy, task, level, noise)
+                for noise in p.depth_noise for task in p.tasks for level in p.levels for policy in p.policies]
 
     def result_dir(self, run: Run) -> Path:
-        return self.output_dir / "runs" / run.policy / run.task / f"level{run.level}"
+        return run_dir(self.output_dir / "runs", run.policy, run.task, run.level, run.depth_noise)
 
     def run_work_dir(self, run: Run) -> Path:
-        return self.work_dir / "runs" / run.policy / run.task / f"level{run.level}"
+        return run_dir(self.work_dir / "runs", run.policy, run.task, run.level, run.depth_noise)
 
-    def demos_dir(self, task: str, level: int, kind: str) -> Path:
-        return self.work_dir / "demos" / task / f"level{level}" / kind
+    def eval_result(self, run: Run, split: str) -> Path:
+        return self.result_dir(run) / split / EVAL_INFO
+
+    def demos_dir(self, task: str, level: int, kind: str, depth_noise: str = "none") -> Path:
+        level_dir = self.work_dir / "demos" / task / f"level{level}"
+        return (level_dir if depth_noise == "none" else level_dir / f"{DEPTH_NOISE_DIR}{depth_noise}") / kind
 
     def checkpoint(self, run: Run) -> Path:
         return self.run_work_dir(run) / "train" / "checkpoints" / "last"
 
     def expected_results(self, run: Run) -> list[Path]:
         result = self.result_dir(run)
-        evals = [cell_dir(self.output_dir / "runs", run.policy, run.task, run.level, s) / EVAL_INFO
-                 for s in self.preset.splits]
+        evals = [self.eval_result(run, split) for split in self.preset.splits]
         return [result / TRAIN_RESULT, *evals, result / RELIANCE_RESULT]
 
     # ------------------------------------------------------------------ the whole study
@@ -118,7 +128,7 @@ class Protocol:
 
     def complete_run(self, run: Run) -> None:
         """Demonstrations, training, evaluations and reliance of one run, skipping what is already there."""
-        train_dataset = self.ensure_demos(run.task, run.level, "train")
+        train_dataset = self.ensure_demos(run.task, run.level, "train", run.depth_noise)
         train_result = self.result_dir(run) / TRAIN_RESULT
         if self._needs_training(run):
             self.train(run, train_dataset)
@@ -126,10 +136,11 @@ class Protocol:
             self.publish_training(run, train_dataset)
         run_id = json.loads(train_result.read_text())["run_id"]
         for split in self.preset.splits:
-            if not (cell_dir(self.output_dir / "runs", run.policy, run.task, run.level, split) / EVAL_INFO).is_file():
+            if not self.eval_result(run, split).is_file():
                 self.evaluate(run, split, run_id)
         if not (self.result_dir(run) / RELIANCE_RESULT).is_file():
-            self.diagnose_reliance(run, self.ensure_demos(run.task, run.level, "heldout"), run_id)
+            heldout = self.ensure_demos(run.task, run.level, "heldout", run.depth_noise)
+            self.diagnose_reliance(run, heldout, train_dataset, run_id)
 
     def _needs_training(self, run: Run) -> bool:
         """Whether the run must be trained (or resumed) on this machine before its missing stages can run."""
@@ -146,9 +157,9 @@ class Protocol:
         return not finished
 
     # ------------------------------------------------------------------ demonstrations
-    def ensure_demos(self, task: str, level: int, kind: str) -> Path:
+    def ensure_demos(self, task: str, level: int, kind: str, depth_noise: str = "none") -> Path:
         """The IID dataset of one task × level (``kind`` "train" or "heldout"), generated if absent."""
-        root = self.demos_dir(task, level, kind)
+        root = self.demos_dir(task, level, kind, depth_noise)
         if (root / "meta" / "info.json").is_file():
             return root
         episodes = self.preset.demos.episodes if kind == "train" else self.preset.reliance.episodes
@@ -156,16 +167,23 @@ class Protocol:
         command = [
             *cli_command("vgdp-generate-demos"), f"--task={task}", f"--level={level}", "--split=iid",
             f"--episodes={episodes}", f"--root={root}", f"--image-size={self.preset.demos.image_size}",
-            f"--seed={seed}", f"--repo-id={self.repo_id(task, level, kind)}",
+            f"--seed={seed}", f"--repo-id={self.repo_id(task, level, kind, depth_noise)}",
+            *self._noise_args("--depth-noise", depth_noise),
         ]
-        logger.info(f"vgdp-generate-demos {task} L{level} ({kind}, {episodes} episodes)")
-        run_logged(command, root.parent / f"{kind}.log", f"vgdp-generate-demos of {task} L{level} {kind}",
-                   self.threads)
+        what = f"{task} L{level} {kind}" + ("" if depth_noise == "none" else f" depth_noise={depth_noise}")
+        logger.info(f"vgdp-generate-demos {what} ({episodes} episodes)")
+        run_logged(command, root.parent / f"{kind}.log", f"vgdp-generate-demos of {what}", self.threads)
         return root
 
     @staticmethod
-    def repo_id(task: str, level: int, kind: str) -> str:
-        return f"local/vgdp_study_{task}_l{level}_{kind}"
+    def repo_id(task: str, level: int, kind: str, depth_noise: str = "none") -> str:
+        noise = "" if depth_noise == "none" else f"_{depth_noise}"
+        return f"local/vgdp_study_{task}_l{level}_{kind}{noise}"
+
+    @staticmethod
+    def _noise_args(option: str, depth_noise: str) -> list[str]:
+        """The noise option of a command; none for "none", so noise-free commands stay as they always were."""
+        return [] if depth_noise == "none" else [f"{option}={depth_noise}"]
 
     # ------------------------------------------------------------------ training
     def _run_record(self, run: Run) -> dict[str, Any] | None:
@@ -180,13 +198,14 @@ class Protocol:
         p, policy = self.preset, self.preset.policies[run.policy]
         return [
             *cli_command("lerobot-train"), f"--config_path={policy.config}",
-            f"--dataset.repo_id={self.repo_id(run.task, run.level, 'train')}", f"--dataset.root={dataset}",
+            f"--dataset.repo_id={self.repo_id(run.task, run.level, 'train', run.depth_noise)}",
+            f"--dataset.root={dataset}",
             f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.train.steps}",
             f"--batch_size={p.train.batch_size}", f"--seed={p.train.seed}", f"--save_freq={p.train.save_freq}",
             f"--log_freq={p.train.log_freq}", f"--num_workers={p.train.num_workers}", "--env_eval_freq=0",
             "--wandb.enable=false", f"--policy.device={p.device}", "--policy.push_to_hub=false",
             f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
-            *p.train.args, *policy.args,
+            *self._noise_args("--env.depth_noise", run.depth_noise), *p.train.args, *policy.args,
         ]
 
     def train(self, run: Run, dataset: Path) -> None:
@@ -235,6 +254,7 @@ class Protocol:
         result = {
             "run_id": record["run_id"],
             "policy": run.policy, "task": run.task, "level": run.level,
+            **({} if run.depth_noise == "none" else {"depth_noise": run.depth_noise}),
             "policy_config": self.preset.policies[run.policy].config.name,
             "steps": self._trained_steps(run),
             "batch_size": self.preset.train.batch_size,
@@ -259,7 +279,8 @@ class Protocol:
         return [
             *cli_command("lerobot-eval"), f"--policy.path={self.checkpoint(run) / 'pretrained_model'}",
             "--env.type=vgdp_franka", f"--env.task={run.task}", f"--env.level={run.level}", f"--env.split={split}",
-            f"--env.image_size={p.demos.image_size}", *length, f"--eval.n_episodes={p.eval.episodes}",
+            f"--env.image_size={p.demos.image_size}", *self._noise_args("--env.depth_noise", run.depth_noise),
+            *length, f"--eval.n_episodes={p.eval.episodes}",
             "--eval.batch_size=1", f"--policy.device={p.device}", f"--seed={p.eval.seed}", f"--output_dir={output_dir}",
         ]
 
@@ -276,20 +297,24 @@ class Protocol:
         info["overall"].pop("video_paths", None)  # videos stay in the work dir; results hold numbers only
         info["vgdp_study"] = {"run_id": run_id, "split": split, "seed": self.preset.eval.seed,
                               "wall_s": round(time.monotonic() - began, 1), "command": command,
-                              "hardware": hardware(self.threads), "commit": project_commit()}
-        final = cell_dir(self.output_dir / "runs", run.policy, run.task, run.level, split)
-        final.mkdir(parents=True, exist_ok=True)
-        write_json_atomically(final / EVAL_INFO, info)
+                              "hardware": hardware(self.threads), "commit": project_commit(),
+                              **({} if run.depth_noise == "none" else {"depth_noise": run.depth_noise})}
+        final = self.eval_result(run, split)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomically(final, info)
 
     # ------------------------------------------------------------------ modality reliance
-    def diagnose_reliance(self, run: Run, heldout: Path, run_id: str) -> None:
-        """``vgdp-reliance`` of the run's checkpoint on the held-out episodes; publishes ``reliance.json``."""
+    def diagnose_reliance(self, run: Run, heldout: Path, train_dataset: Path, run_id: str) -> None:
+        """``vgdp-reliance`` of the run's checkpoint on the held-out episodes (the opening probe also on the
+        training episodes' first frames); publishes ``reliance.json``."""
         p = self.preset
         command = [
             *cli_command("vgdp-reliance"), f"--checkpoint={self.checkpoint(run) / 'pretrained_model'}",
-            f"--dataset-root={heldout}", f"--repo-id={self.repo_id(run.task, run.level, 'heldout')}",
+            f"--dataset-root={heldout}",
+            f"--repo-id={self.repo_id(run.task, run.level, 'heldout', run.depth_noise)}",
             f"--frames={p.reliance.frames}", f"--output={self.result_dir(run) / RELIANCE_RESULT}",
-            f"--run-id={run_id}",
+            f"--run-id={run_id}", f"--probe-dataset-root={train_dataset}",
+            f"--probe-repo-id={self.repo_id(run.task, run.level, 'train', run.depth_noise)}",
         ]
         logger.info(f"vgdp-reliance {run}")
         run_logged(command, self.run_work_dir(run) / "reliance.log", f"vgdp-reliance of {run}", self.threads)

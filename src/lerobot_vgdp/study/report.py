@@ -32,6 +32,8 @@ from lerobot_vgdp.study.figures import write_plots
 from lerobot_vgdp.study.report_markdown import report_markdown
 
 EVAL_INFO = "eval_info.json"
+# A run with depth noise keeps its results one folder below its noise-free twin: level<L>/depth_noise-<name>/.
+DEPTH_NOISE_DIR = "depth_noise-"
 TRAIN_RESULT = "train.json"
 RELIANCE_RESULT = "reliance.json"
 RELIANCE_KEYS = ("rgb", "geometry", "vision", "state", "noise")
@@ -60,23 +62,44 @@ class CellResult:
     n_episodes: int
 
 
-def cell_dir(runs_dir: Path, policy: str, task: str, level: int, split: str) -> Path:
+def run_dir(runs_dir: Path, policy: str, task: str, level: int, depth_noise: str = "none") -> Path:
+    """Where one training's results live; with depth noise, one ``depth_noise-<name>`` folder further down."""
+    level_dir = runs_dir / policy / task / f"level{level}"
+    return level_dir if depth_noise == "none" else level_dir / f"{DEPTH_NOISE_DIR}{depth_noise}"
+
+
+def cell_dir(runs_dir: Path, policy: str, task: str, level: int, split: str, depth_noise: str = "none") -> Path:
     """Where a cell's ``lerobot-eval`` output lives; the layout :func:`load_results` reads back."""
-    return runs_dir / policy / task / f"level{level}" / split
+    return run_dir(runs_dir, policy, task, level, depth_noise) / split
+
+
+def _run_dirs(runs_dir: str | Path) -> list[Path]:
+    return sorted([*Path(runs_dir).glob("*/*/level*"), *Path(runs_dir).glob(f"*/*/level*/{DEPTH_NOISE_DIR}*")])
+
+
+def _parse_run_dir(path: Path) -> tuple[str, str, int]:
+    """(policy label, task, level) of a :func:`run_dir`; a noisy run's label is ``<policy>+<noise>``."""
+    noise = path.name.removeprefix(DEPTH_NOISE_DIR) if path.name.startswith(DEPTH_NOISE_DIR) else None
+    level_dir = path if noise is None else path.parent
+    policy = level_dir.parent.parent.name
+    label = policy if noise is None else f"{policy}+{noise}"
+    return label, level_dir.parent.name, int(level_dir.name.removeprefix("level"))
 
 
 def load_results(runs_dir: str | Path) -> list[CellResult]:
-    """Reads every ``<policy>/<task>/level<L>/<split>/eval_info.json`` under ``runs_dir``."""
+    """Reads every ``<policy>/<task>/level<L>/[depth_noise-<name>/]<split>/eval_info.json`` under ``runs_dir``.
+
+    A cell with depth noise is reported as policy ``<policy>+<noise>`` (a variant name cannot hold a ``+``).
+    """
     results = []
-    for path in sorted(Path(runs_dir).glob(f"*/*/level*/*/{EVAL_INFO}")):
-        split_dir = path.parent
-        level_dir = split_dir.parent
-        task_dir = level_dir.parent
-        overall = json.loads(path.read_text())["overall"]
-        results.append(CellResult(
-            policy=task_dir.parent.name, task=task_dir.name, level=int(level_dir.name.removeprefix("level")),
-            split=split_dir.name, pc_success=float(overall["pc_success"]), n_episodes=int(overall["n_episodes"]),
-        ))
+    for directory in _run_dirs(runs_dir):
+        for path in sorted(directory.glob(f"*/{EVAL_INFO}")):
+            policy, task, level = _parse_run_dir(directory)
+            overall = json.loads(path.read_text())["overall"]
+            results.append(CellResult(
+                policy=policy, task=task, level=level, split=path.parent.name,
+                pc_success=float(overall["pc_success"]), n_episodes=int(overall["n_episodes"]),
+            ))
     return results
 
 
@@ -98,17 +121,16 @@ class RunRecord:
 
 
 def load_runs(runs_dir: str | Path) -> list[RunRecord]:
-    """Reads the ``<policy>/<task>/level<L>/{train,reliance}.json`` files under ``runs_dir``."""
+    """Reads the ``<policy>/<task>/level<L>/[depth_noise-<name>/]{train,reliance}.json`` files under ``runs_dir``."""
     records = []
-    for level_dir in sorted(Path(runs_dir).glob("*/*/level*")):
-        files = {name: level_dir / name for name in (TRAIN_RESULT, RELIANCE_RESULT)}
+    for directory in _run_dirs(runs_dir):
+        files = {name: directory / name for name in (TRAIN_RESULT, RELIANCE_RESULT)}
         if not any(path.is_file() for path in files.values()):
             continue
         content = {name: json.loads(path.read_text()) if path.is_file() else None for name, path in files.items()}
+        policy, task, level = _parse_run_dir(directory)
         records.append(RunRecord(
-            policy=level_dir.parent.parent.name, task=level_dir.parent.name,
-            level=int(level_dir.name.removeprefix("level")),
-            train=content[TRAIN_RESULT], reliance=content[RELIANCE_RESULT],
+            policy=policy, task=task, level=level, train=content[TRAIN_RESULT], reliance=content[RELIANCE_RESULT],
         ))
     return records
 
@@ -143,8 +165,10 @@ def _run_summary(record: RunRecord) -> dict:
     if record.reliance is not None:
         summary["reliance"] = {key: record.reliance.get(key) for key in RELIANCE_KEYS}
         start = record.reliance.get("at_episode_start") or {}
-        summary["reliance"]["at_episode_start"] = {key: start.get(key) for key in RELIANCE_KEYS} if start else None
+        opening_keys = (*RELIANCE_KEYS, "demonstrated")
+        summary["reliance"]["at_episode_start"] = {key: start.get(key) for key in opening_keys} if start else None
         summary["reliance"]["removal"] = record.reliance.get("removal")
+        summary["reliance"]["opening_probe_r2"] = (record.reliance.get("opening_probe") or {}).get("r2")
     return summary
 
 
