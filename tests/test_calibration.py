@@ -71,6 +71,7 @@ def test_eye_to_hand_recovers_the_camera_and_the_table_plane(tmp_path):
     error_mm, error_deg = transform_error(recovered, truth)
     print(f"eye_to_hand: error {error_mm:.2f} mm / {error_deg:.3f} deg, residual {written['residual_mm']:.2f} mm")
     assert error_mm < 3.0 and error_deg < 0.1
+    assert written["simulated_error"] == pytest.approx({"mm": error_mm, "deg": error_deg}, abs=1e-6)
     assert written["mode"] == "eye_to_hand" and written["num_views"] >= 8
     heights = table_heights(HAND_CAMERA, 640, 480, recovered, "gripper")
     # The table top is z = 0 (sim/scene.py); depth is stored in whole mm.
@@ -88,6 +89,8 @@ def test_board_on_table_recovers_the_camera_and_the_table_plane(tmp_path):
     error_mm, error_deg = transform_error(recovered, truth)
     print(f"board_on_table: error {error_mm:.2f} mm / {error_deg:.3f} deg")
     assert error_mm < 2.0 and error_deg < 0.1
+    assert json.loads(output.read_text())["simulated_error"] == pytest.approx({"mm": error_mm, "deg": error_deg},
+                                                                             abs=1e-6)
     heights = table_heights(TABLE_CAMERA, 1280, 960, recovered, "table")
     assert np.abs(heights).max() < 0.003 and abs(heights.mean()) < 0.0015
 

@@ -47,7 +47,7 @@ from lerobot_vgdp.calibration.solve import (
     solve_board_on_table,
     solve_eye_to_hand,
 )
-from lerobot_vgdp.calibration.transforms import franka_flange_pose, pose_from_xyz_rpy
+from lerobot_vgdp.calibration.transforms import franka_flange_pose, pose_from_xyz_rpy, transform_error
 from lerobot_vgdp.franka_conventions import JOINT_LIMITS, MOTOR_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 
@@ -286,6 +286,9 @@ def result_json(config: CalibrateCameraConfig, calibration: Calibration, robot, 
         content["board_to_flange"] = calibration.board_to_flange.tolist()
     if config.board_pose is not None and calibration.mode == "board_on_table":
         content["board_pose"] = config.board_pose
+    if config.sim_board is not None:  # the simulator knows the answer: record how far the calibration is from it
+        error_mm, error_deg = transform_error(calibration.camera_to_base, robot.cameras[camera].extrinsics)
+        content["simulated_error"] = {"mm": error_mm, "deg": error_deg}
     return content
 
 
