@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import av
 import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -166,11 +167,13 @@ def test_sim_demos_train_and_lerobot_eval(tmp_path):
     run_cli(
         "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=vgdp_franka", "--env.task=close_box",
         "--env.image_size=64", "--env.episode_length=12", "--eval.n_episodes=2", "--eval.batch_size=1",
-        "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}",
+        "--env.video_size=128", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}",
     )
     overall = json.loads((tmp_path / "eval" / "eval_info.json").read_text())["overall"]
     assert overall["n_episodes"] == 2 and 0.0 <= overall["pc_success"] <= 100.0
-    assert all(Path(p).is_file() for p in overall["video_paths"])
+    assert overall["video_paths"] and all(Path(p).is_file() for p in overall["video_paths"])
+    with av.open(overall["video_paths"][0]) as video:  # watchable, not the policy's 64² input
+        assert (video.streams.video[0].width, video.streams.video[0].height) == (128, 128)
 
     # The same checkpoint on a camera of another resolution: a clear error, not a silent run.
     result = subprocess.run(

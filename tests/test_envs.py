@@ -176,3 +176,21 @@ def test_bad_arguments_give_clear_errors():
         FrankaRGBDEnv(task="open_door")
     with pytest.raises(ValueError, match="level"):
         FrankaRGBDEnv(task="close_box", level=3)
+    with pytest.raises(ValueError, match=r"'video_size' must be an integer in \[16, 1024\], got 8"):
+        FrankaRGBDEnv(task="close_box", video_size=8)
+
+
+def test_video_frames_are_rendered_at_video_size_only_when_asked():
+    env = FrankaRGBDEnv(task="close_box", image_size=32, video_size=96)
+    observation, _ = env.reset(seed=0)
+    assert env._video_camera is None  # observations alone never open the video renderer
+    frame = env.render()
+    assert observation["pixels"]["front"].shape == (32, 32, 3) and frame.shape == (96, 96, 3)
+    # The same camera: the large frame, averaged down to the observation's size, is the observation's picture.
+    downscaled = frame.reshape(32, 3, 32, 3, 3).mean(axis=(1, 3))
+    assert np.abs(downscaled - observation["pixels"]["front"]).mean() < 12
+    env.close()
+    same = FrankaRGBDEnv(task="close_box", image_size=32)
+    observation, _ = same.reset(seed=0)
+    assert same.render() is same._rgb
+    same.close()

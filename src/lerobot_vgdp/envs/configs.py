@@ -97,6 +97,8 @@ class VgdpFrankaEnv(EnvConfig):
         depth_noise: Depth-sensor error model applied to the rendered depth: ``"none"`` (perfect depth),
             ``"realsense"`` (a RealSense D435-like camera) or ``"heavy"``; its strength is drawn per episode from
             the split's pool (``lerobot_vgdp.sim.depth_noise``).
+        video_size: Square side of the frames ``lerobot-eval`` records as videos, independent of ``image_size``
+            (a 64² observation is too small to watch); None = the observation image itself.
     """
 
     task: str | None = "close_box"
@@ -107,6 +109,7 @@ class VgdpFrankaEnv(EnvConfig):
     episode_length: int | None = None
     depth_output_unit: str = "mm"
     depth_noise: str = "none"
+    video_size: int | None = 256
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -154,6 +157,7 @@ class VgdpFrankaEnv(EnvConfig):
             "fps": self.fps,
             "episode_length": self.episode_length,
             "depth_noise": self.depth_noise,
+            "video_size": self.video_size,
         }
 
     def get_env_processors(self):

@@ -71,18 +71,22 @@ class FrankaRGBDEnv(gym.Env):
         render_images: False skips rendering (``pixels/front`` and ``front_depth`` stay all zeros) for uses that
             need only the state, such as measuring expert success; the rest of the observation is unchanged.
         depth_noise: Depth-sensor error model (``"none"``, ``"realsense"``, ``"heavy"``; see the module docstring).
+        video_size: Square side of the ``render()`` frames (what ``lerobot-eval`` writes as videos); None = the
+            observation's own image. A second renderer of the same camera draws them, created at the first
+            ``render()``, so observations cost the same when no video is recorded.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, task: str = "close_box", level: int = 0, split: str = "iid", image_size: int = 128,
                  fps: int = 10, episode_length: int | None = None, render_mode: str = "rgb_array",
-                 render_images: bool = True, depth_noise: str = "none"):
+                 render_images: bool = True, depth_noise: str = "none", video_size: int | None = None):
         self.task = get_task(task)
         check_level_and_split(level, split)
         check_depth_noise_name(depth_noise)
-        if not isinstance(image_size, int) or not 16 <= image_size <= 1024:
-            raise ValueError(f"'image_size' must be an integer in [16, 1024], got {image_size!r}.")
+        for name, size in (("image_size", image_size), ("video_size", video_size)):
+            if (size is not None or name == "image_size") and not (isinstance(size, int) and 16 <= size <= 1024):
+                raise ValueError(f"'{name}' must be an integer in [16, 1024], got {size!r}.")
         if render_mode != "rgb_array":
             raise ValueError(f"'render_mode' must be 'rgb_array', got {render_mode!r}.")
         self.level, self.split, self.image_size, self.fps, self.render_mode = level, split, image_size, fps, render_mode
@@ -97,6 +101,8 @@ class FrankaRGBDEnv(gym.Env):
         self.indices = franka_model.FrankaIndices.from_model(self.model)
         self.substeps = max(1, round(1.0 / (fps * self.model.opt.timestep)))
         self.camera = MujocoRgbdRenderer(self.model, image_size, image_size)
+        self.video_size = video_size
+        self._video_camera: MujocoRgbdRenderer | None = None
         self.colored = tuple(item.name for item in (*self.task.objects, *self.task.containers))
         self._define_spaces()
         self._rgb = np.zeros((image_size, image_size, 3), dtype=np.uint8)
@@ -187,7 +193,12 @@ class FrankaRGBDEnv(gym.Env):
         return self._observation(), float(success), success, truncated and not success, {"is_success": success}
 
     def render(self) -> np.ndarray:
-        return self._rgb
+        """The front camera's RGB frame, at ``video_size`` when given."""
+        if self.video_size is None or self.video_size == self.image_size:
+            return self._rgb
+        if self._video_camera is None:
+            self._video_camera = MujocoRgbdRenderer(self.model, self.video_size, self.video_size)
+        return self._video_camera.render_rgb(self.data)
 
     def expert(self) -> ScriptedExpert:
         """The task's scripted expert for the episode just reset."""
@@ -199,3 +210,5 @@ class FrankaRGBDEnv(gym.Env):
 
     def close(self) -> None:
         self.camera.close()
+        if self._video_camera is not None:
+            self._video_camera.close()

@@ -59,6 +59,11 @@ class MujocoRgbdRenderer:
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
 
+    def render_rgb(self, data: mujoco.MjData) -> np.ndarray:
+        """RGB (H, W, 3) uint8 only (e.g. video frames)."""
+        self._update_scene(data)
+        return self.renderer.render().copy()
+
     def render_rgbd(self, data: mujoco.MjData, mask_far_plane: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """RGB (H, W, 3) uint8 and depth (H, W) float32 metres, both from one scene update.
 
