@@ -351,3 +351,34 @@ def test_truncated_weights_file_is_named_in_the_error(tmp_path):
     weights.write_bytes(weights.read_bytes()[:100])
     with pytest.raises(ValueError, match=rf"`{weights}` are incomplete or corrupt"):
         VGDPPolicy.from_pretrained(tmp_path)
+
+
+def test_mixed_precision_trains_and_acts_on_cpu():
+    """`--policy.use_amp=true` on a CPU: LeRobot autocasts to bfloat16 (its trainer and lerobot-eval)."""
+    torch.manual_seed(0)
+    policy = VGDPPolicy(small_config()).train()
+    batch = training_batch(policy.config)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        loss, _ = policy.forward(batch)
+    loss.backward()
+    assert torch.isfinite(loss) and policy.model.head.unet.final_conv[1].weight.grad is not None
+    policy.update()
+    policy.eval()
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        action = policy.select_action(online_frame(batch))
+    assert action.shape == (4, 8) and torch.isfinite(action).all()
+
+
+@pytest.mark.slow  # inductor compiles C++ on a CPU: minutes
+def test_compiled_policy_keeps_checkpoint_keys_and_matches_the_eager_one(tmp_path):
+    torch.manual_seed(0)
+    eager = VGDPPolicy(small_config()).eval()
+    eager.save_pretrained(tmp_path)
+    compiled = VGDPPolicy.from_pretrained(tmp_path, config=small_config(compile_model=True, compile_mode="default"))
+    assert compiled.state_dict().keys() == eager.state_dict().keys()
+    assert compiled.inference_model.head.unet._compiled_call_impl is not None
+    assert eager.inference_model.head.unet._compiled_call_impl is None
+    frame = online_frame(training_batch(eager.config, batch_size=1))
+    noise = torch.randn(1, eager.config.horizon, 8)
+    torch.testing.assert_close(compiled.predict_action_chunk(dict(frame), noise),
+                               eager.predict_action_chunk(dict(frame), noise), atol=1e-4, rtol=1e-4)

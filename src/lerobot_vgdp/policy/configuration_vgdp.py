@@ -82,6 +82,9 @@ class VGDPConfig(PreTrainedConfig):
         diffusion_step_embed_dim: Width of the diffusion-step embedding.
         use_film_scale_modulation: FiLM with scale and bias (True) or bias only.
         gradient_checkpointing: Checkpoint the UNet's residual blocks to save memory.
+        compile_model: ``torch.compile`` the UNet and the image / point encoders (of the trained and the EMA model),
+            in place, so checkpoint keys do not change (LeRobot's diffusion policy compiles its UNet the same way).
+        compile_mode: ``torch.compile`` mode ("reduce-overhead" suits the small repeated denoising calls).
         num_train_timesteps: DDPM training steps.
         prediction_type: What the UNet regresses: "epsilon" (the noise; the paper and Diffusion Policy) or
             "sample" (the clean action chunk).
@@ -142,6 +145,8 @@ class VGDPConfig(PreTrainedConfig):
     diffusion_step_embed_dim: int = 128
     use_film_scale_modulation: bool = True
     gradient_checkpointing: bool = False
+    compile_model: bool = False
+    compile_mode: str = "reduce-overhead"
 
     num_train_timesteps: int = 100
     prediction_type: str = "epsilon"

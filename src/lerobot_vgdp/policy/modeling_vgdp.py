@@ -21,6 +21,7 @@ from safetensors import SafetensorError
 from torch import Tensor, nn
 
 from lerobot_vgdp.diffusion_head import DiffusionHead
+from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder
 from lerobot_vgdp.fusion import sample_modality_dropout
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
@@ -61,6 +62,12 @@ class VGDPModel(nn.Module):
         self.observation_encoder: ObservationEncoder = config.variant(config)
         self.head = DiffusionHead(config, global_cond_dim=self.observation_encoder.feature_dim * config.n_obs_steps)
 
+    def compile_heavy_modules(self, mode: str) -> None:
+        """``torch.compile`` in place (``nn.Module.compile``: state-dict keys unchanged) the UNet and the encoders."""
+        encoders = (ResNetImageEncoder, DP3PointEncoder)
+        for module in (self.head.unet, *(m for m in self.observation_encoder.modules() if isinstance(m, encoders))):
+            module.compile(mode=mode)
+
 
 class VGDPPolicy(PreTrainedPolicy):
     """VGDP and its baselines/ablations (selected by `VGDPConfig.encoder` / `fusion` / switches)."""
@@ -74,6 +81,10 @@ class VGDPPolicy(PreTrainedPolicy):
         self.config = config
         self.model = VGDPModel(config)
         self.ema_model = copy.deepcopy(self.model).requires_grad_(False) if config.use_ema else None
+        if config.compile_model:
+            for model in (self.model, self.ema_model):
+                if model is not None:
+                    model.compile_heavy_modules(config.compile_mode)
         self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self.training_randomness = TrainingRandomness()
         self._reported_missing: set[str] = set()
