@@ -1,8 +1,10 @@
-"""Depth → point-cloud preprocessing cost: naive torch FPS vs. the vgdp step cold (empty cache) and warm.
+"""Depth → point-cloud preprocessing cost: naive torch FPS and fpsample's exact C++ FPS vs. the vgdp step cold
+(empty cache) and warm.
 
 Input: 256x256 synthetic tabletop depth frames (ray-cast plane + boxes, mm, float32) → 4096 points, one
-thread. Prints ms/frame and the ratios naive/cold and cold/warm, all measured in this run, plus the warm
-cache overhead of one (B=64, T=2) training batch and its share of a CPU-sized VGDP training step.
+thread. Prints ms/frame and the ratios naive/cold, exact/bucket FPS and cold/warm, all measured in this run, plus
+the warm cache overhead of one (B=64, T=2) training batch and, at one image size for RGB and depth (96²), its
+share of a CPU-sized VGDP training step.
 
     .venv/bin/python benchmarks/preprocess.py [--frames 32] [--naive-frames 2]
 """
@@ -12,6 +14,7 @@ import os
 import tempfile
 import time
 
+import fpsample
 import numpy as np
 import torch
 from policy_speed import UNETS, batch, make_policies, training_step  # the sibling benchmark's policy setup
@@ -29,15 +32,17 @@ from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 from lerobot_vgdp.geometry.synthetic import render_tabletop
 
 DEPTH_KEY = "observation.images.front_depth"
-INTRINSICS = CameraIntrinsics.from_fovy(60.0, 256, 256)
+SIZE = 256
+INTRINSICS = CameraIntrinsics.from_fovy(60.0, SIZE, SIZE)
 EXTRINSICS = look_at_extrinsics(eye=[1.0, 0.0, 0.8], target=[0.35, 0.0, 0.0])
 WORKSPACE = [[-0.2, -0.6, -0.01], [1.0, 0.6, 0.6]]
 NUM_POINTS = 4096
 
 
-def tabletop_frames(count: int, seed: int = 0) -> torch.Tensor:
-    """(count, 1, 256, 256) float32 mm, each frame with three boxes at random spots (so frames differ)."""
+def tabletop_frames(count: int, seed: int = 0, size: int = SIZE) -> torch.Tensor:
+    """(count, 1, size, size) float32 mm, each frame with three boxes at random spots (so frames differ)."""
     rng = np.random.default_rng(seed)
+    intrinsics = CameraIntrinsics.from_fovy(60.0, size, size)
     frames = []
     for _ in range(count):
         boxes = []
@@ -45,7 +50,7 @@ def tabletop_frames(count: int, seed: int = 0) -> torch.Tensor:
             centre = rng.uniform([0.1, -0.3, 0.0], [0.6, 0.3, 0.0])
             half = rng.uniform(0.02, 0.08, size=3)
             boxes.append(((centre - half * [1, 1, 0]).tolist(), (centre + half * [1, 1, 2]).tolist()))
-        depth_m, _ = render_tabletop(INTRINSICS, EXTRINSICS, boxes)
+        depth_m, _ = render_tabletop(intrinsics, EXTRINSICS, boxes)
         frames.append(depth_m * 1000.0)
     return torch.from_numpy(np.stack(frames)[:, None])
 
@@ -85,10 +90,10 @@ def naive_pipeline(frames: torch.Tensor) -> None:
         naive_torch_fps(torch.from_numpy(cropped_points(frame)), NUM_POINTS)
 
 
-def make_step() -> DepthToPointCloudStep:
+def make_step(size: int = SIZE) -> DepthToPointCloudStep:
     return DepthToPointCloudStep(
         depth_key=DEPTH_KEY,
-        camera_intrinsics=INTRINSICS.to_dict(),
+        camera_intrinsics=CameraIntrinsics.from_fovy(60.0, size, size).to_dict(),
         camera_extrinsics=EXTRINSICS.tolist(),
         workspace_bounds=WORKSPACE,
         num_points=NUM_POINTS,
@@ -131,6 +136,8 @@ def main() -> None:
     report("    depth_to_pointcloud (metres in, no cache)", timed(compute_clouds, len(frames)))
     fps = timed(lambda: [farthest_point_indices(p, NUM_POINTS) for p in points], len(frames))
     report("    of which fpsample bucket FPS h=7", fps)
+    exact = timed(lambda: [fpsample.fps_sampling(p, NUM_POINTS) for p in points], len(frames))
+    report("(a') fpsample exact FPS (C++), same points", exact)
     step = make_step()
     cold = timed(lambda: run_on_dataset_batch(step, frames), len(frames))
     report("(b) vgdp step, cold cache (compute + write)", cold)
@@ -139,6 +146,7 @@ def main() -> None:
     warm_memory = timed(lambda: run_on_dataset_batch(step, frames), len(frames), repeats=3)
     report("(c') vgdp step, warm cache, in memory", warm_memory)
     print(f"ratio naive / cold         : {naive[0] / cold[0]:7.1f}x wall, {naive[1] / cold[1]:7.1f}x CPU")
+    print(f"ratio exact / bucket FPS   : {exact[0] / fps[0]:7.1f}x wall, {exact[1] / fps[1]:7.1f}x CPU")
     print(f"ratio cold / warm (disk)   : {cold[0] / warm_disk[0]:7.1f}x wall")
     print(f"ratio cold / warm (memory) : {cold[0] / warm_memory[0]:7.1f}x wall")
 
@@ -148,27 +156,27 @@ def main() -> None:
     print(
         f"warm-cache overhead per training batch (B=64, T=2): {batch_ms[0]:.1f} ms wall, {batch_ms[1]:.1f} ms CPU"
     )
-    compare_with_training_step(step)
+    compare_with_training_step()
 
 
-def compare_with_training_step(step: DepthToPointCloudStep, batch_size: int = 16) -> None:
-    """Warm-cache preprocessing of a (B, 2) batch of 256² depth vs. one CPU-sized VGDP training step, same run."""
+def compare_with_training_step(batch_size: int = 16, size: int = 96) -> None:
+    """Warm-cache preprocessing of a (B, 2) batch of depth vs. one CPU-sized VGDP training step on RGB of the same
+    size, same run."""
     torch.set_num_threads(os.cpu_count() or 1)
-    settings = argparse.Namespace(device="cpu", image_size=96, num_points=NUM_POINTS)
+    settings = argparse.Namespace(device="cpu", image_size=size, num_points=NUM_POINTS)
     _, vgdp = make_policies(settings, UNETS["cpu"], "DDPM", 100)
-    train_step = training_step(vgdp, batch(settings, batch_size, with_time=True))
+    train_step = training_step(vgdp, batch(settings, batch_size))
     train_step()  # warm-up
     train_ms = timed(train_step, 1, repeats=3)[0]
-    depth = tabletop_frames(2 * batch_size, seed=2).reshape(batch_size, 2, 1, 256, 256)
+    step = make_step(size)
+    depth = tabletop_frames(2 * batch_size, seed=2, size=size).reshape(batch_size, 2, 1, size, size)
     run_on_dataset_batch(step, depth)  # fills the cache
     preprocess_ms = timed(lambda: run_on_dataset_batch(step, depth), 1, repeats=3)[0]
     print(
-        f"training step (B={batch_size}, T=2, UNet {UNETS['cpu']}, 96² RGB, {NUM_POINTS} points): {train_ms:.0f} ms; "
-        f"warm point-cloud preprocessing of its 256² depth: {preprocess_ms:.1f} ms = "
-        f"{100 * preprocess_ms / train_ms:.1f} % of the step"
+        f"training step (B={batch_size}, T=2, UNet {UNETS['cpu']}, {size}² RGB, {NUM_POINTS} points): "
+        f"{train_ms:.0f} ms; warm point-cloud preprocessing of its {size}² depth: {preprocess_ms:.1f} ms = "
+        f"{100 * preprocess_ms / train_ms:.2f} % of the step"
     )
-
-
 
 
 if __name__ == "__main__":

@@ -2,8 +2,10 @@
 
     MUJOCO_GL=egl python benchmarks/sim_speed.py [--steps 100] [--episodes 3] [--task close_box]
 
-Prints env steps/s with RGB-D rendering at 128² and 256² (expert actions, level 2) and the expert demonstration
-throughput in frames/s including LeRobotDataset writing and video encoding (level 0, 128²).
+Prints env steps/s with RGB-D rendering at 128² and 256² (expert actions, level 2): the time of ``env.step`` alone
+(physics + rendering of the observation), after a warm-up episode that opens the GL context; resets and the
+expert's IK are left out. Then the expert demonstration throughput in frames/s including LeRobotDataset writing
+and video encoding (level 0, 128²).
 """
 
 import argparse
@@ -16,19 +18,23 @@ from lerobot_vgdp.cli.generate_demos import generate_demos
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 
 
-def env_steps_per_second(task: str, image_size: int, steps: int) -> float:
+def env_steps_per_second(task: str, image_size: int, steps: int, warmup_steps: int = 5) -> float:
     env = FrankaRGBDEnv(task=task, level=2, image_size=image_size)
-    done, seed, start = 0, 0, time.perf_counter()
+    done, seed, stepping = -warmup_steps, 0, 0.0
     while done < steps:
         env.reset(seed=seed)
         expert, seed = env.expert(), seed + 1
         for _ in range(env.max_episode_steps):
-            _, _, terminated, truncated, _ = env.step(expert.act(env.data))
+            action = expert.act(env.data)
+            start = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(action)
+            if done >= 0:  # the first steps open the GL context and fill caches
+                stepping += time.perf_counter() - start
             done += 1
             if terminated or truncated or done >= steps:
                 break
     env.close()
-    return steps / (time.perf_counter() - start)
+    return steps / stepping
 
 
 def demo_frames_per_second(task: str, episodes: int) -> float:
