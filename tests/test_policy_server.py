@@ -1,0 +1,221 @@
+"""``vgdp-policy-server`` + LeRobot's own robot client, end to end on the Franka MuJoCo backend, on CPU.
+
+Two subprocesses, as a user runs them: the server (this plugin's entry, LeRobot's ``serve()``) and LeRobot's
+unchanged ``python -m lerobot.async_inference.robot_client`` driving ``--robot.type=franka --robot.backend=mujoco``
+(a 64x48 simulated RGB-D camera). The checkpoint is a tiny untrained VGDP saved with its processors, so the
+server's preprocessor computes the point cloud from the robot's depth map: the test proves the plumbing (depth
+and state survive LeRobot's observation mapping, chunks come back, the arm executes them), not the policy. What
+reached the arm is read from the robot's command log; the latency from LeRobot's own server log file.
+"""
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.policies.factory import make_pre_post_processors
+
+from lerobot_vgdp.cameras.configs import MujocoRGBDCameraConfig
+from lerobot_vgdp.cli.policy_server import with_integer_depth
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, MOTOR_NAMES
+from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
+from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
+from lerobot_vgdp.robots.franka import FrankaConfig
+from lerobot_vgdp.robots.franka.command_log import read_command_log
+from lerobot_vgdp.robots.franka.franka import Franka
+
+BIN = Path(sys.executable).parent
+FPS = 10
+WIDTH, HEIGHT = 64, 48
+CAMERAS = f"{{front: {{type: mujoco_rgbd, width: {WIDTH}, height: {HEIGHT}}}}}"
+ACTIONS_PER_CHUNK = 4
+ACTIONS_TO_EXECUTE = 2 * ACTIONS_PER_CHUNK  # at least two chunks
+# The unnormalized action range (the checkpoint's min/max stats): home ± this, gripper fully open to closed.
+ACTION_SPAN_RAD = 0.3
+LOW = np.append(HOME_QPOS - ACTION_SPAN_RAD, 0.0).astype(np.float32)
+HIGH = np.append(HOME_QPOS + ACTION_SPAN_RAD, GRIPPER_MAX_WIDTH).astype(np.float32)
+RGB, DEPTH = "observation.images.front", "observation.images.front_depth"
+
+
+def _environment() -> dict[str, str]:
+    # One thread per process: the test box runs other jobs, and each process here needs only one.
+    return os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1",
+                         "PYTHONUNBUFFERED": "1"}
+
+
+def _sim_camera_params() -> tuple[dict[str, float], list[list[float]]]:
+    """Intrinsics and extrinsics of the camera the client's simulated robot will have (same config)."""
+    camera = MujocoRGBDCameraConfig(width=WIDTH, height=HEIGHT)
+    robot = Franka(FrankaConfig(backend="mujoco", cameras={"front": camera}))
+    robot.connect()
+    try:
+        camera = robot.cameras["front"]
+        return camera.intrinsics.to_dict(), camera.extrinsics.tolist()
+    finally:
+        robot.disconnect()
+
+
+def _tiny_checkpoint(directory: Path) -> Path:
+    """An untrained CPU-sized VGDP with the franka robot's features, saved as a training run saves it."""
+    intrinsics, extrinsics = _sim_camera_params()
+    config = VGDPConfig(device="cpu", down_dims=(16, 32), fusion_dim=32, pointnet_dims=(16, 32), horizon=8,
+                        n_action_steps=ACTIONS_PER_CHUNK, num_inference_steps=2, use_ema=False, num_points=128,
+                        camera_intrinsics=intrinsics, camera_extrinsics=extrinsics, push_to_hub=False)
+    config.input_features = {
+        RGB: PolicyFeature(FeatureType.VISUAL, (3, HEIGHT, WIDTH)),
+        DEPTH: PolicyFeature(FeatureType.VISUAL, (1, HEIGHT, WIDTH)),
+        "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
+    }
+    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (8,))}
+    limits = {"min": torch.from_numpy(LOW), "max": torch.from_numpy(HIGH)}
+    stats = {"observation.state": limits, "action": limits,
+             RGB: {"mean": torch.full((3, 1, 1), 0.5), "std": torch.full((3, 1, 1), 0.25)}}
+    torch.manual_seed(0)
+    policy = VGDPPolicy(config)
+    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=stats)
+    for part in (policy, preprocessor, postprocessor):
+        part.save_pretrained(directory)
+    return directory
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _wait_for_port(port: int, process: subprocess.Popen, output: Path, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise AssertionError(f"vgdp-policy-server exited with {process.returncode}:\n{output.read_text()[-4000:]}")
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+            return
+        except OSError:
+            time.sleep(0.5)
+    raise AssertionError(f"vgdp-policy-server did not listen on {port} in {timeout_s} s:\n{output.read_text()[-4000:]}")
+
+
+def _wait_for_actions(log: Path, client: subprocess.Popen, output: Path, count: int, timeout_s: float) -> list[dict]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        records = read_command_log(log) if log.is_file() else []
+        if len(records) >= count:
+            return records
+        if client.poll() is not None:
+            break
+        time.sleep(0.5)
+    raise AssertionError(f"{len(records)} actions reached the arm (want {count}); client output:\n"
+                         f"{output.read_text()[-6000:]}")
+
+
+def _server_latencies_ms(server_dir: Path) -> dict[str, list[float]]:
+    """LeRobot's per-chunk timings from the server's DEBUG log file (logs/policy_server_<t>.log), in ms."""
+    text = "".join(path.read_text() for path in (server_dir / "logs").glob("policy_server_*.log"))
+    number = r"([0-9.]+)ms"
+    steps = re.findall(rf"Prepare time: {number} \| Preprocessing time: {number} \| Inference time: {number} \| "
+                       rf"Postprocessing time: {number} \| Total time: {number}", text)
+    columns = [[float(v) for v in column] for column in zip(*steps, strict=True)] or [[]] * 5
+    names = ("prepare", "preprocess", "inference", "postprocess", "total")
+    return {"one_way": [float(v) for v in re.findall(rf"One-way latency: {number}", text)]} | dict(
+        zip(names, columns, strict=True))
+
+
+def _start(command: list[str], cwd: Path, output: Path) -> subprocess.Popen:
+    cwd.mkdir(parents=True, exist_ok=True)  # LeRobot writes its logs/ folder into the working directory
+    with open(output, "wb") as sink:
+        return subprocess.Popen(command, cwd=cwd, stdout=sink, stderr=subprocess.STDOUT, env=_environment())
+
+
+def _stop(process: subprocess.Popen, timeout_s: float = 20) -> None:
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)  # what a user's Ctrl-C does; both scripts clean up on it
+        try:
+            process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def test_integer_depth_passes_lerobots_conversion_unchanged():
+    from lerobot.async_inference.helpers import raw_observation_to_observation
+    from lerobot.utils.feature_utils import hw_to_dataset_features
+
+    # What the robot client sends for the franka robot (Franka.observation_features, mapped as the client does).
+    hardware = dict.fromkeys(MOTOR_NAMES, float) | {"front": (HEIGHT, WIDTH, 3), "front_depth": (HEIGHT, WIDTH, 1)}
+    features = hw_to_dataset_features(hardware, "observation", use_video=False)
+    image_features = {RGB: PolicyFeature(FeatureType.VISUAL, (3, HEIGHT, WIDTH)),
+                      DEPTH: PolicyFeature(FeatureType.VISUAL, (1, HEIGHT, WIDTH))}
+    depth = np.random.default_rng(0).integers(0, 4000, (HEIGHT, WIDTH, 1), dtype=np.uint16)
+    raw = dict(zip(MOTOR_NAMES, np.linspace(0, 1, 8), strict=True)) | {
+        "front": np.zeros((HEIGHT, WIDTH, 3), np.uint8), "front_depth": depth, "task": ""}
+    # LeRobot 0.6.1 as shipped (if this stops raising, the upstream fix in docs/real_robot.md has landed).
+    with pytest.raises(NotImplementedError, match="UInt16"):
+        raw_observation_to_observation(raw, features, image_features)
+    observation = with_integer_depth(raw_observation_to_observation)(raw, features, image_features)
+    assert not observation[DEPTH].dtype.is_floating_point and observation[DEPTH].shape == (1, 1, HEIGHT, WIDTH)
+    np.testing.assert_array_equal(observation[DEPTH][0, 0].numpy(), depth[..., 0])
+    np.testing.assert_allclose(observation["observation.state"][0].numpy(), np.linspace(0, 1, 8), rtol=1e-6)
+    small = {DEPTH: PolicyFeature(FeatureType.VISUAL, (1, HEIGHT // 2, WIDTH // 2)), RGB: image_features[RGB]}
+    with pytest.raises(ValueError, match="trained at 32x24"):
+        with_integer_depth(raw_observation_to_observation)(raw, features, small)
+
+
+@pytest.mark.slow  # two processes importing LeRobot, then a live control loop: over a minute
+@pytest.mark.timeout(240)
+def test_robot_client_drives_the_simulated_franka_through_vgdp_policy_server(tmp_path):
+    port = _free_port()
+    server_out, client_out = tmp_path / "server.out", tmp_path / "client.out"
+    # Started first: the server loads the checkpoint only when the client asks, so it is made while the server starts.
+    server = _start([str(BIN / "vgdp-policy-server"), "--host=127.0.0.1", f"--port={port}", f"--fps={FPS}",
+                     "--inference_latency=0", "--obs_queue_timeout=1"], tmp_path / "server", server_out)
+    client = None
+    try:
+        checkpoint = _tiny_checkpoint(tmp_path / "pretrained_model")
+        _wait_for_port(port, server, server_out, timeout_s=90)
+        command_log = tmp_path / "commands.jsonl"
+        # A loaded test box can stall the control loop: the robot's observation-age limit is widened for that.
+        client = _start([sys.executable, "-m", "lerobot.async_inference.robot_client", "--robot.type=franka",
+                         "--robot.backend=mujoco", f"--robot.cameras={CAMERAS}",
+                         f"--robot.command_log_path={command_log}", "--robot.max_observation_age_s=2",
+                         "--task=move the arm", f"--server_address=127.0.0.1:{port}", "--policy_type=vgdp",
+                         f"--pretrained_name_or_path={checkpoint}", "--policy_device=cpu",
+                         f"--actions_per_chunk={ACTIONS_PER_CHUNK}", f"--fps={FPS}"], tmp_path / "client", client_out)
+        records = _wait_for_actions(command_log, client, client_out, ACTIONS_TO_EXECUTE, timeout_s=120)
+        _stop(client)
+    finally:
+        for process in (client, server):
+            if process is not None:
+                _stop(process)
+
+    server_log = server_out.read_text()
+    assert "Policy type: vgdp" in server_log and "Error in StreamActions" not in server_log, server_log[-4000:]
+    # VGDP chunks of actions_per_chunk actions, computed with a valid cloud (else VGDP warns it acts without it).
+    assert server_log.count(f"action shape: torch.Size([1, {ACTIONS_PER_CHUNK}, 8])") >= 2, server_log[-4000:]
+    assert "is missing or invalid" not in server_log, server_log[-4000:]
+    assert "Client stopped" in client_out.read_text(), client_out.read_text()[-4000:]
+
+    requested = np.array([record["requested"] for record in records])
+    measured = np.array([record["measured"] for record in records])
+    sent = np.array([record["sent"] for record in records])
+    # The postprocessor unnormalized the chunks into the checkpoint's action range.
+    assert np.all((requested >= LOW - 1e-4) & (requested <= HIGH + 1e-4)) and np.ptp(requested[:, 0]) > 0
+    # The arm executed them: it left home, moving towards each commanded target.
+    assert np.abs(measured[-1, :7] - HOME_QPOS).max() > 0.005, measured
+    towards = np.einsum("ij,ij->i", sent[:-1, :7] - measured[:-1, :7], measured[1:, :7] - measured[:-1, :7])
+    assert towards.sum() > 0, towards
+
+    latency = _server_latencies_ms(tmp_path / "server")
+    assert latency["one_way"] and latency["inference"] and latency["total"], latency
+    print(f"\nasync inference ({len(records)} actions executed): " + " | ".join(
+        f"{name} median {np.median(values):.1f} ms (max {max(values):.1f}, n={len(values)})"
+        for name, values in latency.items()))
