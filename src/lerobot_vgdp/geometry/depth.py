@@ -50,7 +50,9 @@ def check_depth_unit(frames: np.ndarray, depth_unit: str, key: str) -> None:
     sample = sample[np.isfinite(sample) & (sample > 0)]
     if sample.size == 0:
         return
-    hint = "Set --policy.depth_unit and --dataset.depth_output_unit to the same unit."
+    hint = ("Set --policy.depth_unit and --dataset.depth_output_unit to the same unit (with "
+            "--dataset.streaming=true LeRobot 0.6.1 ignores --dataset.depth_output_unit and streams mm: keep both "
+            "at mm).")
     if depth_unit == "mm" and sample.max() < MM_LOOKS_LIKE_METRES_BELOW:
         raise ValueError(
             f"{key!r} is declared in mm (depth_unit='mm') but its largest value is {sample.max():.3f}: it looks "
