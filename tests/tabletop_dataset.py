@@ -39,23 +39,25 @@ def tabletop_features(size: int, with_camera_params: bool = True) -> dict:
 
 
 def write_tabletop_dataset(
-    root: Path, episodes: int = 2, frames: int = 20, size: int = 48, with_camera_params: bool = True, seed: int = 0
+    root: Path, episodes: int = 2, frames: int = 20, size: int = 48, with_camera_params: bool = True, seed: int = 0,
+    repo_id: str = "local/vgdp_tabletop", scenes: tuple[tuple[float, float], ...] | None = None,
 ) -> LeRobotDataset:
+    """``scenes``: fixed (x, y) box positions the frames cycle through (frame t shows ``scenes[t % len]``, alone),
+    so that many frames share one depth map; by default the red box moves with the state next to a fixed one."""
     rng = np.random.default_rng(seed)
     intrinsics, extrinsics = tabletop_camera(size)
     dataset = LeRobotDataset.create(
-        repo_id="local/vgdp_tabletop", fps=10, features=tabletop_features(size, with_camera_params),
-        root=root, use_videos=False,
+        repo_id=repo_id, fps=10, features=tabletop_features(size, with_camera_params), root=root, use_videos=False,
     )
     for _ in range(episodes):
         start, goal = rng.uniform(-0.2, 0.2, 2), rng.uniform(-0.2, 0.2, 2)
         states = np.linspace(np.r_[start, np.zeros(6)], np.r_[goal, np.ones(6) * 0.04], frames + 1).astype(np.float32)
         for t in range(frames):
-            x, y = states[t, :2]
-            depth, labels = render_tabletop(
-                intrinsics, extrinsics, boxes=[([x - 0.04, y - 0.04, 0.0], [x + 0.04, y + 0.04, 0.08]),
-                                               ([0.15, -0.3, 0.0], [0.25, -0.2, 0.05])]
-            )
+            x, y = states[t, :2] if scenes is None else scenes[t % len(scenes)]
+            boxes = [([x - 0.04, y - 0.04, 0.0], [x + 0.04, y + 0.04, 0.08])]
+            if scenes is None:
+                boxes.append(([0.15, -0.3, 0.0], [0.25, -0.2, 0.05]))
+            depth, labels = render_tabletop(intrinsics, extrinsics, boxes=boxes)
             dataset.add_frame({
                 RGB_KEY: COLOURS[np.clip(labels, 0, 3)],
                 DEPTH_KEY: depth[..., None].astype(np.float32),

@@ -24,10 +24,9 @@ from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.policies.factory import make_pre_post_processors
 from safetensors.torch import load_file
-from tabletop_dataset import COLOURS, DEPTH_KEY, RGB_KEY, tabletop_camera, tabletop_features
+from tabletop_dataset import write_tabletop_dataset
 
 from lerobot_vgdp.geometry.cache import PointCloudCache
-from lerobot_vgdp.geometry.synthetic import render_tabletop
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
 BIN = Path(sys.executable).parent
@@ -48,27 +47,7 @@ TRAIN_ARGS = [
 
 def write_two_scene_dataset(root: Path) -> None:
     """A tabletop RGB-D dataset whose frames alternate between two scenes (the state still moves)."""
-    intrinsics, extrinsics = tabletop_camera(SIZE)
-    renders = []
-    for x, y in SCENES:
-        boxes = [([x - 0.04, y - 0.04, 0.0], [x + 0.04, y + 0.04, 0.08])]
-        renders.append(render_tabletop(intrinsics, extrinsics, boxes=boxes))
-    dataset = LeRobotDataset.create(repo_id=REPO_ID, fps=10, features=tabletop_features(SIZE), root=root,
-                                    use_videos=False)
-    for episode in range(EPISODES):
-        states = np.linspace(np.full(8, 0.1 * episode), np.full(8, 0.1 * episode + 0.04), FRAMES + 1,
-                             dtype=np.float32)
-        for t in range(FRAMES):
-            depth, labels = renders[t % 2]
-            dataset.add_frame({
-                RGB_KEY: COLOURS[np.clip(labels, 0, 3)],
-                DEPTH_KEY: depth[..., None].astype(np.float32),
-                "observation.state": states[t],
-                "action": states[t + 1],
-                "task": "push the red box",
-            })
-        dataset.save_episode()
-    dataset.finalize()
+    write_tabletop_dataset(root, episodes=EPISODES, frames=FRAMES, size=SIZE, repo_id=REPO_ID, scenes=SCENES)
 
 
 def run(command: list[str], env: dict[str, str], timeout: int = 600) -> str:
