@@ -22,24 +22,43 @@ def _vgdp_policy(report: dict) -> str | None:
     return next((policy for policy, row in rows.items() if row == "VGDP"), "vgdp" if "vgdp" in rows else None)
 
 
+def _against_vgdp(report: dict) -> list[tuple[str, str, int, str, dict, dict, bool]]:
+    """(policy, task, level, split, its cell, VGDP's cell, whether the 95 % intervals overlap) per other cell."""
+    vgdp = _vgdp_policy(report)
+    cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
+    pairs = []
+    for (policy, task, level, split), cell in sorted(cells.items()):
+        own = cells.get((vgdp, task, level, split))
+        if policy == vgdp or own is None:
+            continue
+        low, high = wilson_interval(cell["pc_success"], cell["n_episodes"])
+        own_low, own_high = wilson_interval(own["pc_success"], own["n_episodes"])
+        pairs.append((policy, task, level, split, cell, own, low <= own_high and own_low <= high))
+    return pairs
+
+
 def where_vgdp_does_not_win(report: dict) -> list[str]:
     """One line per cell where another policy's success is at least VGDP's, saying whether the 95 % intervals
     overlap (then the difference is within what 50 episodes can resolve)."""
     vgdp = _vgdp_policy(report)
-    cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
-    if not any(policy != vgdp for policy, *_ in cells):
+    if not any(c["policy"] != vgdp for c in report["cells"]):
         return ["- no other policy has been measured yet."]
-    lines = []
-    for (policy, task, level, split), cell in sorted(cells.items()):
-        own = cells.get((vgdp, task, level, split))
-        if policy == vgdp or own is None or cell["pc_success"] < own["pc_success"]:
-            continue
-        low, high = wilson_interval(cell["pc_success"], cell["n_episodes"])
-        own_low, own_high = wilson_interval(own["pc_success"], own["n_episodes"])
-        resolved = "the 95 % intervals overlap" if low <= own_high and own_low <= high else "a clear difference"
-        lines.append(f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {vgdp} "
-                     f"{own['pc_success']:.0f} % ({resolved})")
-    return lines
+    return [f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {vgdp} "
+            f"{own['pc_success']:.0f} % ({'the 95 % intervals overlap' if overlap else 'a clear difference'})"
+            for policy, task, level, split, cell, own, overlap in _against_vgdp(report)
+            if cell["pc_success"] >= own["pc_success"]]
+
+
+def unresolved_vgdp_leads(report: dict) -> list[str]:
+    """The cells where VGDP is ahead of another policy but their 95 % intervals overlap, in one line."""
+    vgdp = _vgdp_policy(report)
+    leads = [f"{policy} in {task} L{level} {split.upper()} ({own['pc_success']:.0f} vs {cell['pc_success']:.0f} %)"
+             for policy, task, level, split, cell, own, overlap in _against_vgdp(report)
+             if overlap and own["pc_success"] > cell["pc_success"]]
+    if not leads:
+        return []
+    return [f"- {vgdp} is ahead of {'; '.join(leads)}, but the 95 % intervals overlap: the episodes per cell do "
+            "not resolve these differences."]
 
 
 def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
@@ -96,7 +115,8 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += ["**Where VGDP does not win** (another policy's success is at least VGDP's):", "",
-              *(losses or ["- nowhere in this study: VGDP has the highest success in every cell."]), ""]
+              *(losses or ["- nowhere in this study: VGDP has the highest success in every cell."]),
+              *unresolved_vgdp_leads(report), ""]
     lines += [*reliance_table(report), *training_table(report)]
     if pending:
         lines += [f"**Study in progress**: {len(pending)} cells have no result yet ({', '.join(pending)}).", ""]

@@ -1,0 +1,43 @@
+"""The README results section: where VGDP does not win, leads the episodes cannot resolve, the marked block."""
+
+import pytest
+
+from lerobot_vgdp.study.readme import BEGIN, END, unresolved_vgdp_leads, update_readme, where_vgdp_does_not_win
+
+
+def report_of(successes: dict[tuple[str, str], float], episodes: int = 50) -> dict:
+    """A report with one close_box L0 cell per (policy, split)."""
+    cells = [{"policy": policy, "task": "close_box", "level": 0, "split": split, "pc_success": success,
+              "n_episodes": episodes} for (policy, split), success in successes.items()]
+    return {"cells": cells, "runs": [{"policy": "vgdp", "paper_row": "VGDP"}]}
+
+
+def test_losses_and_unresolved_leads_are_told_apart():
+    report = report_of({("vgdp", "iid"): 90.0, ("dp", "iid"): 86.0, ("vgdp", "ood"): 40.0, ("dp", "ood"): 96.0,
+                        ("dp3", "iid"): 20.0})
+    assert where_vgdp_does_not_win(report) == ["- close_box L0 OOD: **dp 96 %** ≥ vgdp 40 % (a clear difference)"]
+    # 90 vs 86 of 50 overlaps; 90 vs 20 does not and is not mentioned.
+    assert unresolved_vgdp_leads(report) == [
+        "- vgdp is ahead of dp in close_box L0 IID (90 vs 86 %), but the 95 % intervals overlap: the episodes per "
+        "cell do not resolve these differences."]
+
+
+def test_a_tie_is_not_a_win_and_overlapping_losses_say_so():
+    report = report_of({("vgdp", "iid"): 80.0, ("dp", "iid"): 80.0, ("vgdp", "ood"): 70.0, ("dp3", "ood"): 74.0})
+    assert where_vgdp_does_not_win(report) == [
+        "- close_box L0 IID: **dp 80 %** ≥ vgdp 80 % (the 95 % intervals overlap)",
+        "- close_box L0 OOD: **dp3 74 %** ≥ vgdp 70 % (the 95 % intervals overlap)",
+    ]
+    assert unresolved_vgdp_leads(report) == []
+    assert where_vgdp_does_not_win(report_of({("vgdp", "iid"): 50.0})) == ["- no other policy has been measured yet."]
+
+
+def test_only_the_marked_block_is_rewritten(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{BEGIN}\nold\n{END}\noutro\n")
+    update_readme(readme, f"{BEGIN}\nnew\n{END}")
+    assert readme.read_text() == f"intro\n{BEGIN}\nnew\n{END}\noutro\n"
+    readme.write_text("no markers\n")
+    with pytest.raises(ValueError, match="must hold the line"):
+        update_readme(readme, f"{BEGIN}\nnew\n{END}")
+    assert readme.read_text() == "no markers\n"
