@@ -16,6 +16,7 @@ Module attribute names (``state_encoder``, ``image_encoder``, ``point_encoder``,
 checkpoint format: they are the state-dict keys of saved models.
 """
 
+from abc import ABC, abstractmethod
 from typing import ClassVar
 
 import torch
@@ -66,7 +67,7 @@ def variant_class(encoder: str, fusion: str) -> type["ObservationEncoder"]:
     return cls
 
 
-class ObservationEncoder(nn.Module):
+class ObservationEncoder(nn.Module, ABC):
     """Encodes (B, T, ...) observation windows into the flattened condition (B, T · feature_dim).
 
     Subclasses build their modality modules after calling ``super().__init__(config)`` (which builds the state
@@ -88,8 +89,9 @@ class ObservationEncoder(nn.Module):
         return self.state_encoder.feature_dim + self.modality_dim
 
     @classmethod
+    @abstractmethod
     def describe(cls, config) -> str:
-        raise NotImplementedError
+        """One line saying what this variant is (the model card's)."""
 
     def forward(self, batch: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
         """batch holds (B, T, ...) windows; *_absent (B,) bool mark branches dropped or missing → (B, T·D)."""
@@ -99,20 +101,22 @@ class ObservationEncoder(nn.Module):
         """Per-branch inputs of :meth:`fuse`, (B, T, ...) each: "state" and the variant's own branches."""
         return {"state": self.state_encoder(batch[OBS_STATE]), **self.encode_modalities(batch)}
 
+    @abstractmethod
     def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        raise NotImplementedError
+        """The variant's own branches of a (B, T, ...) window, by name ("rgb", "geometry")."""
 
     def fuse(self, branches: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
         """Branches of :meth:`encode_branches` → the flattened condition (B, T·feature_dim)."""
         modality = self.fuse_modalities(branches, rgb_absent, geometry_absent)
         return torch.cat([branches["state"], modality], dim=-1).flatten(start_dim=1)
 
+    @abstractmethod
     def fuse_modalities(self, branches: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
-        raise NotImplementedError
+        """The variant's branches → its (B, T, modality_dim) part of the condition."""
 
+    @abstractmethod
     def check_usable(self, rgb_absent: Tensor, geometry_absent: Tensor) -> list[str]:
         """Raises where the variant cannot act on the absent branches; returns the absent ones it acts without."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------------ shared building blocks
     def make_image_encoder(self, in_channels: int = 3) -> ResNetImageEncoder:

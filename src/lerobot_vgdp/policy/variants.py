@@ -7,6 +7,8 @@
   ``"pointcloud"``: DP3's point-cloud-only encoder.
 """
 
+from abc import abstractmethod
+
 import torch
 from torch import Tensor
 
@@ -119,8 +121,9 @@ class _SingleStreamEncoder(ObservationEncoder):
             raise ValueError(self.missing_input_message())
         return []
 
+    @abstractmethod
     def missing_input_message(self) -> str:
-        raise NotImplementedError
+        """The error when the one branch is missing: names the key and what the baseline needs."""
 
 
 @register_variant("rgb")
