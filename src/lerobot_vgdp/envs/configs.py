@@ -116,10 +116,10 @@ class VgdpFrankaEnv(EnvConfig):
     def __post_init__(self):
         if self.task not in TASK_NAMES:
             raise ValueError(f"Unknown --env.task {self.task!r}; expected one of {list(TASK_NAMES)}.")
-        if self.level not in (0, 1, 2):
-            raise ValueError(f"--env.level must be 0, 1 or 2, got {self.level!r}.")
-        if self.split not in ("iid", "ood"):
-            raise ValueError(f"--env.split must be 'iid' or 'ood', got {self.split!r}.")
+        if self.level not in LEVELS:
+            raise ValueError(f"--env.level must be one of {list(LEVELS)}, got {self.level!r}.")
+        if self.split not in SPLITS:
+            raise ValueError(f"--env.split must be one of {list(SPLITS)}, got {self.split!r}.")
         if self.depth_noise not in DEPTH_NOISE_NAMES:
             raise ValueError(f"--env.depth_noise must be one of {list(DEPTH_NOISE_NAMES)}, got {self.depth_noise!r}.")
         size = self.image_size
