@@ -18,8 +18,18 @@ def test_losses_and_unresolved_leads_are_told_apart():
     assert where_vgdp_does_not_win(report) == ["- close_box L0 OOD: **dp 96 %** ≥ vgdp 40 % (a clear difference)"]
     # 90 vs 86 of 50 overlaps; 90 vs 20 does not and is not mentioned.
     assert unresolved_vgdp_leads(report) == [
-        "- vgdp is ahead of dp in close_box L0 IID (90 vs 86 %), but the 95 % intervals overlap: the episodes per "
+        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %), but the 95 % intervals overlap: the episodes per "
         "cell do not resolve these differences."]
+
+
+def test_a_clean_sheet_is_scoped_and_every_unresolved_lead_names_its_baseline():
+    report = report_of({("vgdp", "iid"): 90.0, ("dp", "iid"): 86.0, ("vgdp", "ood"): 90.0, ("dp", "ood"): 84.0})
+    assert where_vgdp_does_not_win(report) == ["- nowhere in this study: vgdp has the highest success in every cell."]
+    assert where_vgdp_does_not_win(report, study_complete=False) == [
+        "- nowhere in the cells measured so far: vgdp has the highest success in every cell."]
+    assert unresolved_vgdp_leads(report) == [
+        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %); over dp in close_box L0 OOD (90 vs 84 %), but the "
+        "95 % intervals overlap: the episodes per cell do not resolve these differences."]
 
 
 def test_a_tie_is_not_a_win_and_overlapping_losses_say_so():

@@ -37,28 +37,32 @@ def _against_vgdp(report: dict) -> list[tuple[str, str, int, str, dict, dict, bo
     return pairs
 
 
-def where_vgdp_does_not_win(report: dict) -> list[str]:
+def where_vgdp_does_not_win(report: dict, study_complete: bool = True) -> list[str]:
     """One line per cell where another policy's success is at least VGDP's, saying whether the 95 % intervals
-    overlap (then the difference is within what 50 episodes can resolve)."""
+    overlap (then the difference is within what 50 episodes can resolve); while cells are still missing
+    (``study_complete`` false) a clean sheet is said to hold only for the cells measured so far."""
     vgdp = _vgdp_policy(report)
     if not any(c["policy"] != vgdp for c in report["cells"]):
         return ["- no other policy has been measured yet."]
-    return [f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {vgdp} "
-            f"{own['pc_success']:.0f} % ({'the 95 % intervals overlap' if overlap else 'a clear difference'})"
-            for policy, task, level, split, cell, own, overlap in _against_vgdp(report)
-            if cell["pc_success"] >= own["pc_success"]]
+    losses = [f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {vgdp} "
+              f"{own['pc_success']:.0f} % ({'the 95 % intervals overlap' if overlap else 'a clear difference'})"
+              for policy, task, level, split, cell, own, overlap in _against_vgdp(report)
+              if cell["pc_success"] >= own["pc_success"]]
+    scope = "in this study" if study_complete else "in the cells measured so far"
+    return losses or [f"- nowhere {scope}: {vgdp} has the highest success in every cell."]
 
 
 def unresolved_vgdp_leads(report: dict) -> list[str]:
     """The cells where VGDP is ahead of another policy but their 95 % intervals overlap, in one line."""
     vgdp = _vgdp_policy(report)
-    leads = [f"{policy} in {task} L{level} {split.upper()} ({own['pc_success']:.0f} vs {cell['pc_success']:.0f} %)"
+    leads = [f"over {policy} in {task} L{level} {split.upper()} ({own['pc_success']:.0f} vs "
+             f"{cell['pc_success']:.0f} %)"
              for policy, task, level, split, cell, own, overlap in _against_vgdp(report)
              if overlap and own["pc_success"] > cell["pc_success"]]
     if not leads:
         return []
-    return [f"- {vgdp} is ahead of {'; '.join(leads)}, but the 95 % intervals overlap: the episodes per cell do "
-            "not resolve these differences."]
+    return [f"- {vgdp} leads {'; '.join(leads)}, but the 95 % intervals overlap: the episodes per cell do not "
+            "resolve these differences."]
 
 
 def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
@@ -110,12 +114,12 @@ def _eval_command(report_dir: Path, report: dict) -> list[str]:
 def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path, pending: list[str] = ()) -> str:
     """The generated results section (between the markers), from a report of ``build_report``; ``pending`` names
     the study's cells that have no result yet."""
-    losses = where_vgdp_does_not_win(report)
+    losses = where_vgdp_does_not_win(report, study_complete=not pending)
     lines = [BEGIN, "## Results", "", *_setup_lines(report, preset, output_dir)]
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += ["**Where VGDP does not win** (another policy's success is at least VGDP's):", "",
-              *(losses or ["- nowhere in this study: VGDP has the highest success in every cell."]),
+              *losses,
               *unresolved_vgdp_leads(report), ""]
     lines += [*reliance_table(report), *training_table(report)]
     if pending:
