@@ -226,7 +226,8 @@ def write_run(runs: Path, policy: str, level: int, policy_config: dict, reliance
     folder.mkdir(parents=True, exist_ok=True)
     curve = [{"step": step, "loss": 1.0 / step} for step in range(10, 110, 10)]
     (folder / "train.json").write_text(json.dumps({
-        "run_id": f"{policy}{level}", "steps": 100, "wall_s": 250.0, "loss_curve": curve,
+        "run_id": f"{policy}{level}", "steps": 100, "wall_s": 250.0, "loss_curve": curve, "batch_size": 8,
+        "dataset": {"episodes": 4, "frames": 400, "image_size": 64, "seed": 0},
         "train_config": {"policy": policy_config}, "hardware": {"cores": 2}, "commit": "abc",
     }))
     if reliance is not None:
@@ -257,6 +258,7 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
     assert report["reliance"]["dp/close_box/L0"]["geometry"] is None
     assert {run["policy"]: run["paper_row"] for run in report["runs"]} == {"dp": "DP (RGB-only)", "vgdp": "VGDP"}
     assert report["runs"][0]["s_per_step"] == 2.5 and report["runs"][0]["final_loss"] == 0.01
+    assert report["runs"][0]["epochs"] == 2.0  # 100 steps × 8 samples over 400 frames
 
     written = write_report(tmp_path, report, records)
     assert sorted(p.name for p in written if p.suffix == ".png") == [
@@ -267,6 +269,7 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
     assert "| VGDP | 100 | 97 | 95 | 95 |" in markdown  # the paper's Table V, same rows and levels
     assert "| DP (RGB-only) | 81 | 52 | 42 | 32 |" in markdown
     assert "| dp | close_box | L0 | 0.200 | — | — | 0.300 | 0.500 |" in markdown  # no "all camera" recorded
+    assert "| dp | close_box | L0 | 100 | 2 | 0.07 | 2.50 |" in markdown  # steps, epochs, hours, s/step
 
 
 def test_wilson_interval_matches_known_values():

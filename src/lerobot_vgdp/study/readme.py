@@ -70,6 +70,7 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
     hardware = sorted({hardware_summary(run["hardware"]) for run in runs if run.get("hardware")})
     datasets = sorted({(d["episodes"], d["frames"], d["image_size"]) for run in runs if (d := run.get("dataset"))})
     steps = sorted({run["steps"] for run in runs})
+    epochs = sorted({round(run["epochs"]) for run in runs if run.get("epochs")})
     episodes = sorted({c["n_episodes"] for c in report["cells"]})
     commits = sorted({commit for run in runs for commit in run.get("commits", [])})
     threads = sorted({count for run in runs for count in run.get("threads", [])})
@@ -83,8 +84,10 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
         "",
         "- Demonstrations per task × level (scripted expert, IID scenes): "
         + ", ".join(f"{e} episodes / {f} frames at {s}×{s}" for e, f, s in datasets),
-        f"- Training: {', '.join(map(str, steps))} steps per policy, same demonstrations, seed and budget for every "
-        f"variant; {hours:.1f} wall-clock hours of training in all",
+        f"- Training: {', '.join(map(str, steps))} steps per policy"
+        + (f" ({'/'.join(map(str, epochs))} passes over the demonstration frames; the paper trains its real-robot "
+           "policies for 3000)" if epochs else "")
+        + f", same demonstrations, seed and budget for every variant; {hours:.1f} wall-clock hours of training in all",
         f"- Evaluation: {'/'.join(map(str, episodes))} episodes per level × split (`lerobot-eval`)",
         f"- Hardware: {'; '.join(hardware) or 'not recorded'}"
         + (f"; {'/'.join(map(str, threads))} thread(s) per training process" if threads else ""),

@@ -157,6 +157,7 @@ def _run_summary(record: RunRecord) -> dict:
         "policy": record.policy, "task": record.task, "level": record.level,
         "paper_row": paper_row(train.get("train_config")), "steps": steps, "wall_s": train.get("wall_s"),
         "s_per_step": train["wall_s"] / steps if steps and train.get("wall_s") else None,
+        "epochs": _epochs(steps, train.get("batch_size"), train.get("dataset")),
         "final_loss": statistics.fmean(tail) if tail else None,
         "hardware": train.get("hardware"), "dataset": train.get("dataset"),
         "commits": _as_list(train.get("commit")),
@@ -170,6 +171,12 @@ def _run_summary(record: RunRecord) -> dict:
         summary["reliance"]["removal"] = record.reliance.get("removal")
         summary["reliance"]["opening_probe_r2"] = (record.reliance.get("opening_probe") or {}).get("r2")
     return summary
+
+
+def _epochs(steps: int | None, batch_size: int | None, dataset: dict | None) -> float | None:
+    """Passes over the demonstration frames the training made (samples drawn / frames)."""
+    frames = (dataset or {}).get("frames")
+    return steps * batch_size / frames if steps and batch_size and frames else None
 
 
 def _as_list(value: str | list[str] | None) -> list[str]:

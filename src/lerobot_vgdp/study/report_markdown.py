@@ -186,10 +186,10 @@ def training_table(report: dict) -> list[str]:
     runs = [run for run in report.get("runs", []) if run.get("steps")]
     if not runs:
         return []
-    rows = [[run["policy"], run["task"], f"L{run['level']}", str(run["steps"]),
+    rows = [[run["policy"], run["task"], f"L{run['level']}", str(run["steps"]), _number(run.get("epochs"), 0),
              f"{run['wall_s'] / 3600:.2f}" if run.get("wall_s") else "—", _number(run.get("s_per_step"), 2),
              _number(run.get("final_loss"))] for run in runs]
-    header = ["policy", "task", "level", "steps", "wall (h)", "s/step", "final loss (last 10 %)"]
+    header = ["policy", "task", "level", "steps", "epochs", "wall (h)", "s/step", "final loss (last 10 %)"]
     return ["### Training", "", *_table(header, rows)]
 
 
