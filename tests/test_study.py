@@ -232,6 +232,9 @@ def write_run(runs: Path, policy: str, level: int, policy_config: dict, reliance
     }))
     if reliance is not None:
         (folder / "reliance.json").write_text(json.dumps(reliance))
+        (folder / "reliance_by_step").mkdir()
+        earlier = {**reliance, "at_episode_start": {"vision": 0.01, "noise": 0.6, "demonstrated": 0.2}}
+        (folder / "reliance_by_step" / "50.json").write_text(json.dumps(earlier))
 
 
 def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tmp_path):
@@ -260,9 +263,15 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
     assert report["runs"][0]["s_per_step"] == 2.5 and report["runs"][0]["final_loss"] == 0.01
     assert report["runs"][0]["epochs"] == 2.0  # 100 steps × 8 samples over 400 frames
 
+    over_training = report["runs"][0]["reliance_over_training"]  # the intermediate checkpoint, then the final one
+    assert [(point["step"], point["at_episode_start"]) for point in over_training] == [
+        (50, {"rgb": None, "geometry": None, "vision": 0.01, "state": None, "noise": 0.6, "demonstrated": 0.2}),
+        (100, None)]
+    assert "reliance_over_training" not in report["runs"][1]  # dp L2: no reliance measured
+
     written = write_report(tmp_path, report, records)
     assert sorted(p.name for p in written if p.suffix == ".png") == [
-        "fig1_success_vs_gap.png", "reliance.png", "success.png", "training_loss.png"]
+        "fig1_success_vs_gap.png", "reliance.png", "reliance_over_training.png", "success.png", "training_loss.png"]
     markdown = (tmp_path / "report.md").read_text()
     low, high = wilson_interval(90, 10)
     assert f"| vgdp | VGDP | 90 ({low:.0f}–{high:.0f}) |" in markdown
@@ -270,6 +279,7 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
     assert "| DP (RGB-only) | 81 | 52 | 42 | 32 |" in markdown
     assert "| dp | close_box | L0 | 0.200 | — | — | 0.300 | 0.500 |" in markdown  # no "all camera" recorded
     assert "| dp | close_box | L0 | 100 | 2 | 0.07 | 2.50 |" in markdown  # steps, epochs, hours, s/step
+    assert "| dp | close_box | L0 | 50 | 0.010 | 0.600 | 0.200 | — | 0.300 | 0.500 | — |" in markdown
 
 
 def test_wilson_interval_matches_known_values():

@@ -162,7 +162,17 @@ def test_smoke_study_killed_mid_run_resumes_without_redoing_finished_work(tmp_pa
     for heading in ("Table V", "Summary (Table I)", "Table II", "Table III", "Fig. 1", "Modality reliance", "Training"):
         assert heading in markdown
     plots = sorted(p.name for p in (output / "plots").glob("*.png"))
-    assert plots == ["fig1_success_vs_gap.png", "reliance.png", "success.png", "training_loss.png"]
+    assert plots == ["fig1_success_vs_gap.png", "reliance.png", "reliance_over_training.png", "success.png",
+                     "training_loss.png"]
+    # every checkpoint saved on the way was diagnosed by the training it came from, then deleted
+    for run in report["runs"]:
+        by_step = output / "runs" / run["policy"] / "close_box" / "level0" / "reliance_by_step"
+        train_id = json.loads((by_step.parent / "train.json").read_text())["run_id"]
+        assert sorted(path.name for path in by_step.iterdir()) == ["10.json", "20.json"]
+        assert {json.loads(path.read_text())["run_id"] for path in by_step.iterdir()} == {train_id}
+        assert [point["step"] for point in run["reliance_over_training"]] == [10, 20, 30]
+    assert sorted(path.name for path in (dp3_work / "train" / "checkpoints").iterdir()) == ["000030", "last"]
+    assert "Modality reliance over training" in markdown
 
     # Another machine with only results/: nothing is trained or evaluated again; the report is rebuilt.
     copied = tmp_path / "copied_results"

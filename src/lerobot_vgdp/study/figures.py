@@ -1,4 +1,5 @@
-"""The study report's plots (matplotlib, PNG): success per policy, Fig. 1, training loss, modality reliance.
+"""The study report's plots (matplotlib, PNG): success per policy, Fig. 1, training loss, modality reliance (of
+the final checkpoints, and over training).
 
 Each function draws from the report dict (and, for the loss curves, the runs' ``train.json`` records) and
 writes one PNG atomically; it returns the path, or None when the study has nothing to draw for it yet.
@@ -106,6 +107,29 @@ def reliance_plot(report: dict, path: Path) -> Path | None:
     return _save(figure, path)
 
 
+def reliance_over_training_plot(report: dict, path: Path) -> Path | None:
+    """Per run, the camera's effect on the opening chunk (solid) and the noise-draw change there (dashed) against
+    the training step, with the demonstrated spread of the openings (dotted)."""
+    runs = [run for run in report.get("runs", []) if run.get("reliance_over_training")]
+    if not runs:
+        return None
+    figure, axis = plt.subplots(figsize=(5.2, 3.4))
+    for index, run in enumerate(runs):
+        points = [p for p in run["reliance_over_training"] if p.get("at_episode_start")]
+        steps = [p["step"] for p in points]
+        color, name = f"C{index}", f"{run['policy']} L{run['level']}"
+        axis.plot(steps, [p["at_episode_start"]["vision"] for p in points], "o-", color=color,
+                  label=f"{name}: all camera")
+        axis.plot(steps, [p["at_episode_start"]["noise"] for p in points], "s--", color=color,
+                  label=f"{name}: noise draw")
+        axis.plot(steps, [p["at_episode_start"]["demonstrated"] for p in points], ":", color=color,
+                  label=f"{name}: demonstrated")
+    axis.set_xlabel("training step")
+    axis.set_ylabel("RMS change of the opening chunk")
+    axis.legend(fontsize="xx-small", ncol=2)
+    return _save(figure, path)
+
+
 def write_plots(report: dict, train_records: dict[str, dict], output_dir: Path) -> list[Path]:
     """Every plot of the report into ``output_dir/plots``; returns the paths written."""
     folder = Path(output_dir) / PLOTS_DIR
@@ -114,5 +138,6 @@ def write_plots(report: dict, train_records: dict[str, dict], output_dir: Path) 
         fig1_plot(report, folder / "fig1_success_vs_gap.png"),
         loss_plot(train_records, folder / "training_loss.png"),
         reliance_plot(report, folder / "reliance.png"),
+        reliance_over_training_plot(report, folder / "reliance_over_training.png"),
     ]
     return [path for path in written if path is not None]

@@ -7,7 +7,9 @@ IID and OOD scenes and diagnosed for modality reliance on held-out episodes. Two
 - ``work_dir`` (large, machine-local): datasets, checkpoints, videos, logs.
   ``demos/<task>/level<L>/{train,heldout}``, ``runs/<policy>/<task>/level<L>/{train/,eval/<split>/,*.log,run.json}``.
 - ``output_dir`` (small, committed): ``study.json`` (the preset), and per run
-  ``runs/<policy>/<task>/level<L>/{train.json,<split>/eval_info.json,reliance.json}``, then the report.
+  ``runs/<policy>/<task>/level<L>/{train.json,<split>/eval_info.json,reliance.json}``, then the report. Once a
+  training finishes, each checkpoint it saved on its way is diagnosed too (``reliance_by_step/<step>.json``) and
+  then deleted, so the report can show how the reliance develops with the steps.
 
 With a preset's ``depth_noise`` axis, a run with noise ``<n>`` other than "none" has its demonstrations recorded
 with ``vgdp-generate-demos --depth-noise=<n>`` and is evaluated with ``--env.depth_noise=<n>``; each of its folders
@@ -33,7 +35,14 @@ from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.preset import StudyPreset
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit
-from lerobot_vgdp.study.report import DEPTH_NOISE_DIR, EVAL_INFO, RELIANCE_RESULT, TRAIN_RESULT, run_dir
+from lerobot_vgdp.study.report import (
+    DEPTH_NOISE_DIR,
+    EVAL_INFO,
+    RELIANCE_BY_STEP_DIR,
+    RELIANCE_RESULT,
+    TRAIN_RESULT,
+    run_dir,
+)
 from lerobot_vgdp.study.training_log import loss_curve, start_marker, training_attempts
 
 STUDY_FILE = "study.json"
@@ -132,6 +141,9 @@ class Protocol:
         train_result = self.result_dir(run) / TRAIN_RESULT
         if self._needs_training(run):
             self.train(run, train_dataset)
+        if self._intermediate_checkpoints(run):
+            heldout = self.ensure_demos(run.task, run.level, "heldout", run.depth_noise)
+            self.diagnose_reliance_over_training(run, heldout, train_dataset)
         if not train_result.is_file():
             self.publish_training(run, train_dataset)
         run_id = json.loads(train_result.read_text())["run_id"]
@@ -234,7 +246,6 @@ class Protocol:
         if self._trained_steps(run) != self.preset.train.steps:
             raise StudyStepError(f"lerobot-train of {run} exited at step {self._trained_steps(run)}, expected "
                                  f"{self.preset.train.steps}; see {log}")
-        self._prune_checkpoints(run)
 
     def _prune_checkpoints(self, run: Run) -> None:
         """Keeps only the final checkpoint (each holds weights, EMA and optimizer state: ~300 MB on CPU configs)."""
@@ -304,17 +315,44 @@ class Protocol:
         write_json_atomically(final, info)
 
     # ------------------------------------------------------------------ modality reliance
+    def _reliance_command(self, run: Run, checkpoint: Path, output: Path, heldout: Path, train_dataset: Path,
+                          run_id: str) -> list[str]:
+        return [
+            *cli_command("vgdp-reliance"), f"--checkpoint={checkpoint / 'pretrained_model'}",
+            f"--dataset-root={heldout}",
+            f"--repo-id={self.repo_id(run.task, run.level, 'heldout', run.depth_noise)}",
+            f"--frames={self.preset.reliance.frames}", f"--output={output}", f"--run-id={run_id}",
+            f"--probe-dataset-root={train_dataset}",
+            f"--probe-repo-id={self.repo_id(run.task, run.level, 'train', run.depth_noise)}",
+        ]
+
     def diagnose_reliance(self, run: Run, heldout: Path, train_dataset: Path, run_id: str) -> None:
         """``vgdp-reliance`` of the run's checkpoint on the held-out episodes (the opening probe also on the
         training episodes' first frames); publishes ``reliance.json``."""
-        p = self.preset
-        command = [
-            *cli_command("vgdp-reliance"), f"--checkpoint={self.checkpoint(run) / 'pretrained_model'}",
-            f"--dataset-root={heldout}",
-            f"--repo-id={self.repo_id(run.task, run.level, 'heldout', run.depth_noise)}",
-            f"--frames={p.reliance.frames}", f"--output={self.result_dir(run) / RELIANCE_RESULT}",
-            f"--run-id={run_id}", f"--probe-dataset-root={train_dataset}",
-            f"--probe-repo-id={self.repo_id(run.task, run.level, 'train', run.depth_noise)}",
-        ]
+        output = self.result_dir(run) / RELIANCE_RESULT
+        command = self._reliance_command(run, self.checkpoint(run), output, heldout, train_dataset, run_id)
         logger.info(f"vgdp-reliance {run}")
         run_logged(command, self.run_work_dir(run) / "reliance.log", f"vgdp-reliance of {run}", self.threads)
+
+    def _intermediate_checkpoints(self, run: Run) -> dict[int, Path]:
+        """The checkpoints a finished training saved on its way, by step (the final one excluded)."""
+        folder = self.run_work_dir(run) / "train" / "checkpoints"
+        if self._trained_steps(run) != self.preset.train.steps or not folder.is_dir():
+            return {}
+        final = self.checkpoint(run).resolve()
+        return {int(path.name): path for path in sorted(folder.iterdir())
+                if path.name.isdigit() and path.resolve() != final and (path / "pretrained_model").is_dir()}
+
+    def diagnose_reliance_over_training(self, run: Run, heldout: Path, train_dataset: Path) -> None:
+        """``vgdp-reliance`` of each intermediate checkpoint (``reliance_by_step/<step>.json``, skipping steps
+        already published), then keeps only the final checkpoint: how the reliance develops with training."""
+        run_id = self._run_record(run)["run_id"]
+        for step, checkpoint in self._intermediate_checkpoints(run).items():
+            output = self.result_dir(run) / RELIANCE_BY_STEP_DIR / f"{step}.json"
+            if output.is_file():
+                continue
+            logger.info(f"vgdp-reliance {run} at step {step}")
+            run_logged(self._reliance_command(run, checkpoint, output, heldout, train_dataset, run_id),
+                       self.run_work_dir(run) / "reliance.log", f"vgdp-reliance of {run} at step {step}",
+                       self.threads, append=True)
+        self._prune_checkpoints(run)

@@ -12,8 +12,9 @@ with neither the population nor the sample std, so the choice here is the plain 
 Beside the success cells, a study run by a preset leaves per training a ``train.json`` (steps, wall time, loss
 curve, the training config) and a ``reliance.json`` (:mod:`lerobot_vgdp.policy.reliance`); :func:`load_runs` reads
 them, and the report adds the training cost, the final loss and the modality reliance of every checkpoint (key
-``reliance``), the data of paper Fig. 1 (mean success at the highest level against its IID-OOD gap, key ``fig1``)
-and which row of the paper's Table V each policy is (from its training config).
+``reliance``; with ``reliance_by_step/<step>.json``, the same of the training's intermediate checkpoints, key
+``reliance_over_training`` of the run), the data of paper Fig. 1 (mean success at the highest level against its
+IID-OOD gap, key ``fig1``) and which row of the paper's Table V each policy is (from its training config).
 
 The grid is every task, level and split seen in the study. An aggregate (a mean, a dispersion, the mean IID-OOD
 gap) is given only when all the cells it covers are present, so that a half-finished study never reports numbers
@@ -23,7 +24,7 @@ that silently average different sets of cells; a missing cell shows as ``—`` a
 import json
 import statistics
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from lerobot_vgdp.envs.configs import SPLITS, TASK_NAMES
@@ -36,6 +37,7 @@ EVAL_INFO = "eval_info.json"
 DEPTH_NOISE_DIR = "depth_noise-"
 TRAIN_RESULT = "train.json"
 RELIANCE_RESULT = "reliance.json"
+RELIANCE_BY_STEP_DIR = "reliance_by_step"  # <step>.json per intermediate checkpoint, beside reliance.json
 RELIANCE_KEYS = ("rgb", "geometry", "vision", "state", "noise")
 REPORT_JSON = "report.json"
 REPORT_MD = "report.md"
@@ -111,6 +113,7 @@ class RunRecord:
         policy, task, level: The run.
         train: Content of ``train.json``, or None when the study did not train it (checkpoints given).
         reliance: Content of ``reliance.json``, or None before that stage ran.
+        reliance_by_step: Content of ``reliance_by_step/<step>.json`` by step (the intermediate checkpoints).
     """
 
     policy: str
@@ -118,6 +121,7 @@ class RunRecord:
     level: int
     train: dict | None
     reliance: dict | None
+    reliance_by_step: dict[int, dict] = field(default_factory=dict)
 
 
 def load_runs(runs_dir: str | Path) -> list[RunRecord]:
@@ -129,8 +133,11 @@ def load_runs(runs_dir: str | Path) -> list[RunRecord]:
             continue
         content = {name: json.loads(path.read_text()) if path.is_file() else None for name, path in files.items()}
         policy, task, level = _parse_run_dir(directory)
+        by_step = {int(path.stem): json.loads(path.read_text())
+                   for path in sorted((directory / RELIANCE_BY_STEP_DIR).glob("*.json"))}
         records.append(RunRecord(
             policy=policy, task=task, level=level, train=content[TRAIN_RESULT], reliance=content[RELIANCE_RESULT],
+            reliance_by_step=by_step,
         ))
     return records
 
@@ -164,12 +171,22 @@ def _run_summary(record: RunRecord) -> dict:
         "threads": sorted({a["threads"] for a in train.get("attempts", []) if a.get("threads")}),
     }
     if record.reliance is not None:
-        summary["reliance"] = {key: record.reliance.get(key) for key in RELIANCE_KEYS}
-        start = record.reliance.get("at_episode_start") or {}
-        opening_keys = (*RELIANCE_KEYS, "demonstrated")
-        summary["reliance"]["at_episode_start"] = {key: start.get(key) for key in opening_keys} if start else None
-        summary["reliance"]["removal"] = record.reliance.get("removal")
-        summary["reliance"]["opening_probe_r2"] = (record.reliance.get("opening_probe") or {}).get("r2")
+        summary["reliance"] = _reliance_summary(record.reliance)
+    if record.reliance_by_step:
+        final = {steps: record.reliance} if steps and record.reliance is not None else {}
+        summary["reliance_over_training"] = [
+            {"step": step, **_reliance_summary(reliance)}
+            for step, reliance in sorted({**record.reliance_by_step, **final}.items())
+        ]
+    return summary
+
+
+def _reliance_summary(reliance: dict) -> dict:
+    summary = {key: reliance.get(key) for key in RELIANCE_KEYS}
+    start = reliance.get("at_episode_start") or {}
+    summary["at_episode_start"] = {key: start.get(key) for key in (*RELIANCE_KEYS, "demonstrated")} if start else None
+    summary["removal"] = reliance.get("removal")
+    summary["opening_probe_r2"] = (reliance.get("opening_probe") or {}).get("r2")
     return summary
 
 

@@ -182,6 +182,28 @@ def reliance_table(report: dict) -> list[str]:
             *_table(header, rows)]
 
 
+def reliance_over_training_table(report: dict) -> list[str]:
+    """The reliance of each training's intermediate checkpoints and its final one, step by step."""
+    rows = []
+    for run in report.get("runs", []):
+        for point in run.get("reliance_over_training", []):
+            start = point.get("at_episode_start") or {}
+            rows.append([run["policy"], run["task"], f"L{run['level']}", str(point["step"]),
+                         *(_number(start.get(key)) for key in ("vision", "noise", "demonstrated")),
+                         *(_number(point.get(key)) for key in ("vision", "state", "noise")),
+                         _number(point.get("opening_probe_r2"), 2)])
+    if not rows:
+        return []
+    header = ["policy", "task", "level", "step", "all camera (start)", "noise draw (start)", "demonstrated (start)",
+              "all camera", "state", "noise draw", "opening probe R²"]
+    return ["### Modality reliance over training", "",
+            "The same measurements on the checkpoints each training saved on its way (the last row of a run is its "
+            "final checkpoint). The scripted expert is deterministic, so a fully fitted policy's `noise draw` tends "
+            "to 0, while a policy that ignores the scene and samples any demonstrated opening has a `noise draw "
+            "(start)` near √2 × `demonstrated (start)`; a camera that steers the opening brings `all camera "
+            "(start)` up to `demonstrated (start)`.", "", *_table(header, rows)]
+
+
 def training_table(report: dict) -> list[str]:
     runs = [run for run in report.get("runs", []) if run.get("steps")]
     if not runs:
@@ -204,7 +226,8 @@ def report_markdown(report: dict) -> str:
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += ["## Summary (Table I)", "", *summary_table(report), *per_task_and_level_tables(report),
-              *fig1_table(report), *reliance_table(report), *training_table(report)]
+              *fig1_table(report), *reliance_table(report), *reliance_over_training_table(report),
+              *training_table(report)]
     if report["missing"]:
         missing = ", ".join(f"{m['policy']}/{m['task']}/L{m['level']}/{m['split']}" for m in report["missing"])
         lines += [f"Missing cells (aggregates over them are left out): {missing}", ""]
