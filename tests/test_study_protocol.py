@@ -43,6 +43,11 @@ def test_shipped_presets_load_with_the_papers_grid():
     assert len(paper.policies) == 8 and paper.demos.episodes == 100 and paper.demos.image_size == 256
     assert paper.eval.episodes * len(paper.splits) == 200
     assert load_preset("smoke").train.steps < 10
+    experiment = load_preset("cpu_state_dropout")  # comparable with the cpu study's vgdp L0: only the policy differs
+    assert (experiment.demos, experiment.train, experiment.eval, experiment.reliance) == (
+        cpu.demos, cpu.train, cpu.eval, cpu.reliance)
+    assert experiment.policies["vgdp_state_dropout"].config == cpu.policies["vgdp"].config
+    assert experiment.policies["vgdp_state_dropout"].args == ("--policy.state_dropout_p=0.2",)
 
 
 @pytest.mark.parametrize(

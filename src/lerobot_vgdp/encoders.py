@@ -95,12 +95,23 @@ class DP3PointEncoder(nn.Module):
 
 
 class StateEncoder(nn.Module):
-    """The light-weight low-dim encoder: a two-layer MLP lifting joint positions to `out_dim`."""
+    """The light-weight low-dim encoder: a two-layer MLP lifting joint positions to `out_dim`.
 
-    def __init__(self, state_dim: int, out_dim: int):
+    With ``droppable`` it also holds ``absent``, a learned feature that stands in for a state dropped in training
+    (like the fusion's absent tokens); it exists only then, so other checkpoints keep their keys.
+    """
+
+    def __init__(self, state_dim: int, out_dim: int, droppable: bool = False):
         super().__init__()
         self.net = nn.Sequential(nn.Linear(state_dim, out_dim), nn.ReLU(), nn.Linear(out_dim, out_dim))
         self.feature_dim = out_dim
+        if droppable:
+            self.absent = nn.Parameter(torch.zeros(out_dim))
+            nn.init.normal_(self.absent, std=0.02)
 
-    def forward(self, state: Tensor) -> Tensor:
-        return self.net(state)
+    def forward(self, state: Tensor, dropped: Tensor | None = None) -> Tensor:
+        """state (B, T, state_dim); dropped (B,) bool: samples whose feature is the absent one."""
+        feature = self.net(state)
+        if dropped is None:
+            return feature
+        return torch.where(dropped[:, None, None], self.absent.expand_as(feature), feature)

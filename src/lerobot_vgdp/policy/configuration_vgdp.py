@@ -48,6 +48,10 @@ class VGDPConfig(PreTrainedConfig):
         modality_dropout: Whether whole-branch dropout is applied in training.
         modality_dropout_p: Probability per sample of dropping the RGB branch, and separately (exclusive) of
             dropping the geometry branch. Never both.
+        state_dropout_p: Probability per training sample, independent of the modality dropout, of replacing the
+            robot-state feature by a learned absent one. 0 (the paper, which never drops the state): the state
+            is always seen. Above 0 the policy must act from the camera alone on those samples: an experiment on
+            the state dominance the study's reliance diagnostic measures (configs/study/cpu_state_dropout.json).
         fusion_residual: Residual connections around the cross-attention.
         fusion_dim: Width of the shared space the branches are projected into.
         fusion_num_heads: Attention heads of the cross-attention layer.
@@ -114,6 +118,7 @@ class VGDPConfig(PreTrainedConfig):
     fusion: str = "cross_attention"
     modality_dropout: bool = True
     modality_dropout_p: float = 0.2
+    state_dropout_p: float = 0.0
     fusion_residual: bool = True
     fusion_dim: int = 256
     fusion_num_heads: int = 4
@@ -180,6 +185,9 @@ class VGDPConfig(PreTrainedConfig):
                 f"`modality_dropout_p` must be in [0, 0.5] (each branch is dropped with p, never both); "
                 f"got {self.modality_dropout_p}."
             )
+        if not 0.0 <= self.state_dropout_p < 1.0:
+            raise ValueError(f"`state_dropout_p` must be in [0, 1) (1 would never show the state); got "
+                             f"{self.state_dropout_p}.")
         if not 0.0 < self.crop_ratio <= 1.0:
             raise ValueError(f"`crop_ratio` must be in (0, 1]; got {self.crop_ratio}.")
         if self.n_action_steps > self.horizon - self.n_obs_steps + 1:

@@ -122,12 +122,15 @@ class VGDPPolicy(PreTrainedPolicy):
         batch = self.with_validity(batch)
         rgb_absent, geometry_absent = self.absent_branches(batch)
         dropped_rgb, dropped_geometry = self._sample_dropout(rgb_absent.shape[0], rgb_absent.device)
-        cond = self.model.observation_encoder(batch, rgb_absent | dropped_rgb, geometry_absent | dropped_geometry)
+        dropped_state = self._sample_state_dropout(rgb_absent.shape[0], rgb_absent.device)
+        cond = self.model.observation_encoder(batch, rgb_absent | dropped_rgb, geometry_absent | dropped_geometry,
+                                              dropped_state)
         loss = self.model.head.loss(cond, batch[ACTION], batch.get("action_is_pad"))
-        return loss, {
-            "rgb_dropped": dropped_rgb.float().mean().item(),
-            "geometry_dropped": dropped_geometry.float().mean().item(),
-        }
+        stats = {"rgb_dropped": dropped_rgb.float().mean().item(),
+                 "geometry_dropped": dropped_geometry.float().mean().item()}
+        if dropped_state is not None:
+            stats["state_dropped"] = dropped_state.float().mean().item()
+        return loss, stats
 
     def _sample_dropout(self, batch_size: int, device: torch.device) -> tuple[Tensor, Tensor]:
         """(drop_rgb, drop_geometry) per sample: modality dropout of the branches the variant lets it remove."""
@@ -137,6 +140,13 @@ class VGDPPolicy(PreTrainedPolicy):
             return nothing, nothing
         drop_rgb, drop_geometry = sample_modality_dropout(batch_size, self.config.modality_dropout_p, device)
         return (drop_rgb if "rgb" in droppable else nothing), (drop_geometry if "geometry" in droppable else nothing)
+
+    def _sample_state_dropout(self, batch_size: int, device: torch.device) -> Tensor | None:
+        """(B,) bool per sample, True with `state_dropout_p` in training; None where the state is never dropped
+        (drawn after the modality dropout, so runs without it keep their random stream)."""
+        if not (self.config.state_dropout_p > 0 and self.training):
+            return None
+        return torch.rand(batch_size, device=device) < self.config.state_dropout_p
 
     @torch.no_grad()
     def update(self) -> None:

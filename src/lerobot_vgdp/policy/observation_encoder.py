@@ -81,7 +81,8 @@ class ObservationEncoder(nn.Module, ABC):
     def __init__(self, config):
         super().__init__()
         self.config = config
-        self.state_encoder = StateEncoder(config.robot_state_feature.shape[0], config.state_feature_dim)
+        self.state_encoder = StateEncoder(config.robot_state_feature.shape[0], config.state_feature_dim,
+                                          droppable=config.state_dropout_p > 0)
         self.modality_dim = 0
 
     @property
@@ -93,13 +94,15 @@ class ObservationEncoder(nn.Module, ABC):
     def describe(cls, config) -> str:
         """One line saying what this variant is (the model card's)."""
 
-    def forward(self, batch: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
-        """batch holds (B, T, ...) windows; *_absent (B,) bool mark branches dropped or missing → (B, T·D)."""
-        return self.fuse(self.encode_branches(batch), rgb_absent, geometry_absent)
+    def forward(self, batch: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor,
+                state_dropped: Tensor | None = None) -> Tensor:
+        """batch holds (B, T, ...) windows; *_absent (B,) bool mark branches dropped or missing, state_dropped
+        (B,) bool the samples whose state feature is the absent one (state dropout) → (B, T·D)."""
+        return self.fuse(self.encode_branches(batch, state_dropped), rgb_absent, geometry_absent)
 
-    def encode_branches(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+    def encode_branches(self, batch: dict[str, Tensor], state_dropped: Tensor | None = None) -> dict[str, Tensor]:
         """Per-branch inputs of :meth:`fuse`, (B, T, ...) each: "state" and the variant's own branches."""
-        return {"state": self.state_encoder(batch[OBS_STATE]), **self.encode_modalities(batch)}
+        return {"state": self.state_encoder(batch[OBS_STATE], state_dropped), **self.encode_modalities(batch)}
 
     @abstractmethod
     def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:

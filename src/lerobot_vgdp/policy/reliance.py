@@ -7,6 +7,7 @@ spread. A branch is removed the way the policy was trained to live without it:
 
 - a branch that modality dropout removed in training (VGDP's RGB and geometry branches with
   ``modality_dropout=True``) is replaced by its learned "absent" token — the path a dropped camera takes;
+- the state of a policy trained with ``state_dropout_p > 0`` is replaced by its learned absent feature;
 - any other branch (the state, a single-modality baseline's only camera branch, both branches of VGDP trained
   without dropout) is replaced by its mean feature over the batch, which keeps the input in the range the
   network saw while erasing what distinguishes one frame from another.
@@ -64,8 +65,10 @@ class Reliance:
 
 
 def removal_method(policy: VGDPPolicy, branch: str) -> str:
-    """"absent_token" where modality dropout trained that path, else "mean_feature"."""
+    """"absent_token" where modality (or state) dropout trained that path, else "mean_feature"."""
     config = policy.config
+    if branch == "state":
+        return "absent_token" if config.state_dropout_p > 0 else "mean_feature"
     dropout_trained = config.modality_dropout and config.modality_dropout_p > 0
     dropped_in_training = dropout_trained and branch in policy.model.observation_encoder.droppable
     return "absent_token" if dropped_in_training else "mean_feature"
@@ -105,7 +108,9 @@ def measure_reliance(policy: VGDPPolicy, window: dict[str, Tensor], seed: int = 
             continue  # a branch the variant lacks, or one with no feature vector (early fusion's raw cloud)
         removal[branch] = removal_method(policy, branch)
         features, rgb_off, geometry_off = dict(branches), rgb_absent, geometry_absent
-        if removal[branch] == "absent_token":
+        if removal[branch] == "absent_token" and branch == "state":
+            features["state"] = encoder.state_encoder.absent.expand_as(branches["state"])
+        elif removal[branch] == "absent_token":
             everything = torch.ones_like(rgb_absent)
             rgb_off, geometry_off = (everything, geometry_absent) if branch == "rgb" else (rgb_absent, everything)
         else:

@@ -146,6 +146,8 @@ def paper_row(train_config: dict | None) -> str | None:
     """The row of the paper's Table V a training config is (None for variants outside that table)."""
     policy = (train_config or {}).get("policy") or {}
     encoder = policy.get("encoder", "vgdp")
+    if policy.get("state_dropout_p", 0.0) > 0:
+        return None  # the paper never drops the state
     if encoder != "vgdp":
         return {"rgb": "DP (RGB-only)", "pointcloud": "DP3 (PC-only)"}.get(encoder)
     if policy.get("fusion", "cross_attention") != "cross_attention":
