@@ -92,7 +92,7 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
         + ", ".join(f"{e} episodes / {f} frames at {s}×{s}" for e, f, s in datasets),
         f"- Training: {', '.join(map(str, steps))} steps per policy"
         + (f" ({'/'.join(map(str, epochs))} passes over the demonstration frames; the paper trains its real-robot "
-           "policies for 3000)" if epochs else "")
+           "policies for \"3000 episodes\")" if epochs else "")
         + f", same demonstrations, seed and budget for every variant; {hours:.1f} wall-clock hours of training in all",
         f"- Evaluation: {'/'.join(map(str, episodes))} episodes per level × split (`lerobot-eval`)",
         f"- Hardware: {'; '.join(hardware) or 'not recorded'}"
