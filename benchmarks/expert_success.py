@@ -14,7 +14,7 @@ import numpy as np
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.sim.tasks import TASKS
 
-CELLS = ((0, "iid"), (1, "iid"), (1, "ood"), (2, "iid"), (2, "ood"))
+CELLS = ((0, "iid"), (0, "ood"), (1, "iid"), (1, "ood"), (2, "iid"), (2, "ood"))
 
 
 def run_episode(env: FrankaRGBDEnv, seed: int) -> int | None:

@@ -13,7 +13,7 @@ from lerobot_vgdp.sim import franka_model
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.sim.randomization import CAMERA_OFFSET_POOLS, HUE_POOLS, TABLE_POSE_POOLS, TEXTURE_POOLS
 from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS
-from lerobot_vgdp.sim.tasks import TASKS
+from lerobot_vgdp.sim.tasks import OOD_POSITION_MARGIN, OOD_YAW_MARGIN, TASKS, Placement
 
 IMAGE_SIZE = 64
 
@@ -82,7 +82,7 @@ def test_expert_succeeds_at_level_0(task):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", sorted(TASKS))
-@pytest.mark.parametrize(("level", "split"), [(0, "iid"), (2, "iid"), (2, "ood")])
+@pytest.mark.parametrize(("level", "split"), [(0, "iid"), (0, "ood"), (2, "iid"), (2, "ood")])
 def test_expert_succeeds_on_every_task(task, level, split):
     env = FrankaRGBDEnv(task=task, level=level, split=split, image_size=IMAGE_SIZE)
     assert sum(run_expert(env, seed) for seed in range(3)) >= 3
@@ -114,6 +114,33 @@ def test_level_0_scene_is_fixed_and_ood_draws_from_held_out_pools():
         ood.reset(seed=seed)
         assert set(ood.variation.textures.values()) <= set(TEXTURE_POOLS["ood"])
         assert ood.variation.table_pose in TABLE_POSE_POOLS["ood"]
+
+
+def test_ood_start_poses_lie_in_a_ring_around_the_iid_ranges():
+    placement = Placement(x=(-0.12, 0.0), y=(-0.15, 0.15), yaw=(-0.25, 0.25))
+    rng = np.random.default_rng(0)
+    iid, ood = (np.array([placement.draw(rng, split) for _ in range(500)]) for split in ("iid", "ood"))
+
+    def in_iid_rectangle(poses: np.ndarray) -> np.ndarray:
+        return (-0.12 <= poses[:, 0]) & (poses[:, 0] <= 0.0) & (np.abs(poses[:, 1]) <= 0.15)
+
+    assert in_iid_rectangle(iid).all() and np.abs(iid[:, 2]).max() <= 0.25
+    assert not in_iid_rectangle(ood).any()
+    assert ood[:, 0].min() >= -0.12 - OOD_POSITION_MARGIN and ood[:, 0].max() <= OOD_POSITION_MARGIN
+    assert np.abs(ood[:, 1]).max() <= 0.15 + OOD_POSITION_MARGIN
+    assert 0.25 < np.abs(ood[:, 2]).max() <= 0.25 + OOD_YAW_MARGIN
+
+
+def test_level_0_ood_episodes_are_not_the_iid_ones():
+    # Level 0 randomizes nothing but the start poses, so OOD there must differ in them (the same seed once gave
+    # the same episode in both splits).
+    box = next(iter(TASKS["close_box"].placements))
+    envs = {split: FrankaRGBDEnv(task="close_box", level=0, split=split, image_size=IMAGE_SIZE, render_images=False)
+            for split in ("iid", "ood")}
+    for seed in range(3):
+        for env in envs.values():
+            env.reset(seed=seed)
+        assert np.linalg.norm(envs["iid"].data.body(box).xpos - envs["ood"].data.body(box).xpos) > 1e-3
 
 
 def test_backprojected_depth_lands_on_the_object_surface_at_level_2():

@@ -140,12 +140,12 @@ class FrankaRGBDEnv(gym.Env):
         return self._observation(), {"is_success": False}
 
     def _place_items(self) -> None:
-        """Draw every item's start pose in the table frame, keeping the items' clearance radii apart."""
+        """Draw every item's start pose in the table frame (from the split's range), keeping the items' clearance
+        radii apart."""
         table = self.data.body(TABLE_BODY)
         table_yaw = np.arctan2(table.xmat[3], table.xmat[0])
         for _ in range(MAX_PLACEMENT_TRIES):
-            poses = {name: (self.np_random.uniform(*p.x), self.np_random.uniform(*p.y), self.np_random.uniform(*p.yaw))
-                     for name, p in self.task.placements.items()}
+            poses = {name: p.draw(self.np_random, self.split) for name, p in self.task.placements.items()}
             names = list(poses)
             if all(np.hypot(poses[a][0] - poses[b][0], poses[a][1] - poses[b][1])
                    >= max(self.task.placements[a].clearance, self.task.placements[b].clearance)

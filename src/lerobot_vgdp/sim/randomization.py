@@ -6,7 +6,8 @@ out-of-distribution (OOD) pools.
 - Level 2: level 1 + the camera pose drawn from a pool (its field of view stays fixed, so the intrinsics do too).
 
 IID draws come from the ``iid`` pools, OOD draws from the held-out ``ood`` pools: disjoint texture sets,
-interleaved hues, an outer ring of camera poses and larger table displacements. A variation is applied to the
+interleaved hues, an outer ring of camera poses and larger table displacements; at every level (so at level 0
+too) the objects start in a ring around their IID ranges (``tasks.Placement.draw``). A variation is applied to the
 compiled model's arrays (no recompiling: 1 ms instead of ~0.5 s per episode).
 """
 

@@ -20,6 +20,9 @@ FINGERTIP_BELOW_SITE = 0.05
 MIN_GRASP_Z = FINGERTIP_BELOW_SITE + 0.005
 OPEN, CLOSED = GRIPPER_MAX_WIDTH, 0.0
 ENTRY_SETTLE_STEPS = 2  # control steps at rest above a tight fit before entering it
+# OOD start poses: the placement ranges widened by these margins, minus the IID rectangle (a held-out ring).
+OOD_POSITION_MARGIN = 0.04
+OOD_YAW_MARGIN = 0.2
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,23 @@ class Placement:
     y: tuple[float, float]
     yaw: tuple[float, float] = (0.0, 0.0)
     clearance: float = 0.08
+
+    def draw(self, rng: np.random.Generator, split: str) -> tuple[float, float, float]:
+        """One start pose (x, y, yaw). IID: uniform in the ranges. OOD: uniform in the ranges widened by
+        ``OOD_POSITION_MARGIN`` (and a yaw range by ``OOD_YAW_MARGIN``) but outside the IID x-y rectangle, so no
+        OOD position was ever demonstrated (the paper's real-robot OOD grid: positions beyond the trained ones)."""
+        if split == "iid":
+            return rng.uniform(*self.x), rng.uniform(*self.y), rng.uniform(*self.yaw)
+        x_range, y_range = _widened(self.x, OOD_POSITION_MARGIN), _widened(self.y, OOD_POSITION_MARGIN)
+        yaw_range = self.yaw if self.yaw[0] == self.yaw[1] else _widened(self.yaw, OOD_YAW_MARGIN)
+        while True:
+            x, y = rng.uniform(*x_range), rng.uniform(*y_range)
+            if not (self.x[0] <= x <= self.x[1] and self.y[0] <= y <= self.y[1]):
+                return x, y, rng.uniform(*yaw_range)
+
+
+def _widened(bounds: tuple[float, float], margin: float) -> tuple[float, float]:
+    return bounds[0] - margin, bounds[1] + margin
 
 
 @dataclass(frozen=True)
