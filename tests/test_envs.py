@@ -122,7 +122,7 @@ def test_ood_start_poses_lie_in_a_ring_around_the_iid_ranges():
     iid, ood = (np.array([placement.draw(rng, split) for _ in range(500)]) for split in ("iid", "ood"))
 
     def in_iid_rectangle(poses: np.ndarray) -> np.ndarray:
-        return (-0.12 <= poses[:, 0]) & (poses[:, 0] <= 0.0) & (np.abs(poses[:, 1]) <= 0.15)
+        return (poses[:, 0] >= -0.12) & (poses[:, 0] <= 0.0) & (np.abs(poses[:, 1]) <= 0.15)
 
     assert in_iid_rectangle(iid).all() and np.abs(iid[:, 2]).max() <= 0.25
     assert not in_iid_rectangle(ood).any()

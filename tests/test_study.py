@@ -281,6 +281,11 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
     assert "| dp | close_box | L0 | 100 | 2 | 0.07 | 2.50 |" in markdown  # steps, epochs, hours, s/step
     assert "| dp | close_box | L0 | 50 | 0.010 | 0.600 | 0.200 | — | 0.300 | 0.500 | — |" in markdown
 
+    # without its OOD cells (e.g. removed for re-evaluation) the report has no Fig. 1, and its old plot goes too
+    write_report(tmp_path, build_report([r for r in load_results(runs) if r.split == "iid"], records), records)
+    assert not (tmp_path / "plots" / "fig1_success_vs_gap.png").exists()
+    assert (tmp_path / "plots" / "success.png").exists()
+
 
 def test_wilson_interval_matches_known_values():
     from lerobot_vgdp.study.report_markdown import wilson_interval

@@ -131,13 +131,20 @@ def reliance_over_training_plot(report: dict, path: Path) -> Path | None:
 
 
 def write_plots(report: dict, train_records: dict[str, dict], output_dir: Path) -> list[Path]:
-    """Every plot of the report into ``output_dir/plots``; returns the paths written."""
+    """Every plot of the report into ``output_dir/plots``; returns the paths written. A plot the report has no
+    data for any more (e.g. a cell removed for re-evaluation) is deleted, so no stale figure outlives its data."""
     folder = Path(output_dir) / PLOTS_DIR
-    written = [
-        success_plot(report, folder / "success.png"),
-        fig1_plot(report, folder / "fig1_success_vs_gap.png"),
-        loss_plot(train_records, folder / "training_loss.png"),
-        reliance_plot(report, folder / "reliance.png"),
-        reliance_over_training_plot(report, folder / "reliance_over_training.png"),
-    ]
-    return [path for path in written if path is not None]
+    drawings = {
+        "success.png": lambda path: success_plot(report, path),
+        "fig1_success_vs_gap.png": lambda path: fig1_plot(report, path),
+        "training_loss.png": lambda path: loss_plot(train_records, path),
+        "reliance.png": lambda path: reliance_plot(report, path),
+        "reliance_over_training.png": lambda path: reliance_over_training_plot(report, path),
+    }
+    written = []
+    for name, draw in drawings.items():
+        if draw(folder / name) is not None:
+            written.append(folder / name)
+        else:
+            (folder / name).unlink(missing_ok=True)
+    return written
