@@ -46,3 +46,10 @@ def training_batch(config: VGDPConfig, batch_size: int = 4, seed: int = 0) -> di
 def online_frame(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The current observation frame of a training batch, as `select_action` receives it."""
     return {k: v[:, -1] for k, v in batch.items() if k not in ("action", "action_is_pad")}
+
+
+def mean_training_stats(policy, batch: dict[str, torch.Tensor], rounds: int = 4) -> dict[str, float]:
+    """Each logged training statistic (e.g. a dropout rate) averaged over ``rounds`` forward passes in train mode."""
+    policy.train()
+    stats = [policy.forward(batch)[1] for _ in range(rounds)]
+    return {key: sum(s[key] for s in stats) / rounds for key in stats[0]}

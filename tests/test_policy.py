@@ -4,7 +4,7 @@ import logging
 
 import pytest
 import torch
-from policy_helpers import IDENTITY, RGB_KEY, online_frame, small_config, training_batch
+from policy_helpers import IDENTITY, RGB_KEY, mean_training_stats, online_frame, small_config, training_batch
 
 from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
 from lerobot_vgdp.fusion import ComplementarityAwareFusion, sample_modality_dropout
@@ -57,11 +57,8 @@ def test_policy_applies_modality_dropout_only_in_training():
     torch.manual_seed(0)
     policy = VGDPPolicy(small_config())
     batch = training_batch(policy.config, batch_size=100)
-    policy.train()
-    rates = [policy.forward(batch)[1] for _ in range(4)]
-    # 400 draws: the standard error of each rate is 0.02.
-    assert abs(sum(r["rgb_dropped"] for r in rates) / 4 - 0.2) < 0.08
-    assert abs(sum(r["geometry_dropped"] for r in rates) / 4 - 0.2) < 0.08
+    rates = mean_training_stats(policy, batch)  # 400 draws: the standard error of each rate is 0.02
+    assert abs(rates["rgb_dropped"] - 0.2) < 0.08 and abs(rates["geometry_dropped"] - 0.2) < 0.08
     policy.eval()
     assert policy.forward(batch)[1] == {"rgb_dropped": 0.0, "geometry_dropped": 0.0}
 

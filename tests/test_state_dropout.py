@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from policy_helpers import small_config, training_batch
+from policy_helpers import mean_training_stats, small_config, training_batch
 
 from lerobot_vgdp.encoders import StateEncoder
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
@@ -26,11 +26,8 @@ def test_policy_drops_the_state_at_its_rate_only_in_training():
     torch.manual_seed(0)
     policy = VGDPPolicy(small_config(state_dropout_p=0.5))
     batch = training_batch(policy.config, batch_size=100)
-    policy.train()
-    rates = [policy.forward(batch)[1] for _ in range(4)]
-    # 400 draws: the standard error of each rate is at most 0.025; the modality dropout keeps its own rate.
-    assert abs(sum(r["state_dropped"] for r in rates) / 4 - 0.5) < 0.1
-    assert abs(sum(r["rgb_dropped"] for r in rates) / 4 - 0.2) < 0.08
+    rates = mean_training_stats(policy, batch)  # 400 draws; the modality dropout keeps its own rate
+    assert abs(rates["state_dropped"] - 0.5) < 0.1 and abs(rates["rgb_dropped"] - 0.2) < 0.08
     policy.eval()
     assert "state_dropped" not in policy.forward(batch)[1]
     keys = policy.state_dict()
