@@ -76,8 +76,16 @@ def test_lerobot_train_then_from_pretrained_acts(tmp_path):
     policy.reset()
     assert torch.isfinite(policy.select_action(preprocessor(blank_depth))).all()
     no_rgb = {k: v for k, v in observation.items() if k != policy.config.rgb_key}
-    policy.reset()
-    assert torch.isfinite(policy.select_action(preprocessor(no_rgb))).all()
+    black_rgb = dict(observation, **{policy.config.rgb_key: torch.zeros_like(observation[policy.config.rgb_key])})
+    without_rgb = []
+    for frame in (no_rgb, black_rgb, observation):
+        policy.reset()
+        torch.manual_seed(0)
+        without_rgb.append(policy.select_action(preprocessor(frame)))
+    assert torch.isfinite(without_rgb[0]).all()
+    # A black frame (a dropped colour stream) takes the same absent-RGB path as a missing one, unlike the image.
+    torch.testing.assert_close(without_rgb[1], without_rgb[0])
+    assert not torch.allclose(without_rgb[2], without_rgb[0])
 
     # The offline check of `make demo`: executed chunks on dataset windows against the demonstrated ones.
     loaded = load_checkpoint(checkpoint)

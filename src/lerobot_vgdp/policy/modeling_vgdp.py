@@ -251,9 +251,11 @@ class VGDPPolicy(PreTrainedPolicy):
         return window
 
     def _rgb_validity(self, batch: dict[str, Tensor]) -> Tensor:
-        """Per frame: the image is finite and not constant (a dropped camera delivers a blank frame)."""
-        images = batch[self.config.rgb_key].flatten(start_dim=-3)
-        return torch.isfinite(images).all(dim=-1) & (images.std(dim=-1) > 0)
+        """Per frame: the image is finite and varies within some channel. A dropped camera delivers a blank frame;
+        after the per-channel normalization (ImageNet mean and std) it is constant within each channel but not
+        across them, so the test is per channel."""
+        images = batch[self.config.rgb_key].flatten(start_dim=-2)  # (..., C, H·W)
+        return torch.isfinite(images).all(dim=(-2, -1)) & (images.std(dim=-1) > 0).any(dim=-1)
 
     def _with_missing_modalities_filled(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """Online frames: placeholders for a missing RGB image / point cloud, marked invalid."""
