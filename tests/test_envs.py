@@ -205,6 +205,30 @@ def test_bad_arguments_give_clear_errors():
         FrankaRGBDEnv(task="close_box", level=3)
     with pytest.raises(ValueError, match=r"'video_size' must be an integer in \[16, 1024\], got 8"):
         FrankaRGBDEnv(task="close_box", video_size=8)
+    with pytest.raises(ValueError, match=r"--env.camera_fault must be one of \['none', 'rgb', 'depth'\], got 'ir'"):
+        VgdpFrankaEnv(task="close_box", camera_fault="ir")
+    with pytest.raises(ValueError, match=r"'camera_fault' must be one of .*, got 'ir'"):
+        FrankaRGBDEnv(task="close_box", camera_fault="ir")
+
+
+def test_a_camera_fault_blanks_one_stream_and_leaves_the_scene_and_the_other_stream():
+    def episode(fault: str) -> list[dict]:
+        env = FrankaRGBDEnv(task="close_box", level=2, split="ood", image_size=32, camera_fault=fault)
+        frames = [env.reset(seed=3)[0]]
+        action = np.append(franka_model.HOME_QPOS + 0.05, 0.02).astype(np.float32)
+        frames += [env.step(action)[0] for _ in range(2)]
+        env.close()
+        return frames
+
+    intact, no_rgb, no_depth = episode("none"), episode("rgb"), episode("depth")
+    for frame, without_rgb, without_depth in zip(intact, no_rgb, no_depth, strict=True):
+        assert frame["pixels"]["front"].std() > 0 and (frame["front_depth"] > 0).all()
+        assert not without_rgb["pixels"]["front"].any() and not without_depth["front_depth"].any()
+        np.testing.assert_array_equal(without_rgb["front_depth"], frame["front_depth"])
+        np.testing.assert_array_equal(without_depth["pixels"]["front"], frame["pixels"]["front"])
+        for key in ("agent_pos", "front_extrinsics"):
+            np.testing.assert_array_equal(without_rgb[key], frame[key])
+            np.testing.assert_array_equal(without_depth[key], frame[key])
 
 
 def test_video_frames_are_rendered_at_video_size_only_when_asked():

@@ -33,6 +33,8 @@ LEVELS = (0, 1, 2)
 SPLITS = ("iid", "ood")
 # Depth-sensor error models of ``--env.depth_noise`` (``lerobot_vgdp.sim.depth_noise``); "none" = perfect depth.
 DEPTH_NOISE_NAMES = ("none", "realsense", "heavy")
+# Failed camera streams of ``--env.camera_fault``: the RGB frames arrive black, or the depth frames hold no valid pixel.
+CAMERA_FAULTS = ("none", "rgb", "depth")
 
 if GYM_ID not in gym.registry:
     gym.register(id=GYM_ID, entry_point="lerobot_vgdp.sim.franka_env:FrankaRGBDEnv")
@@ -97,6 +99,9 @@ class VgdpFrankaEnv(EnvConfig):
         depth_noise: Depth-sensor error model applied to the rendered depth: ``"none"`` (perfect depth),
             ``"realsense"`` (a RealSense D435-like camera) or ``"heavy"``; its strength is drawn per episode from
             the split's pool (``lerobot_vgdp.sim.depth_noise``).
+        camera_fault: A failed stream of the RGB-D camera for the whole episode: ``"none"``, ``"rgb"`` (black
+            frames, as a dropped colour stream delivers) or ``"depth"`` (all-zero depth: no valid pixel). The scene
+            and the other stream are unchanged, so a policy is measured acting on one modality.
         video_size: Square side of the frames ``lerobot-eval`` records as videos, independent of ``image_size``
             (a 64² observation is too small to watch); None = the observation image itself.
     """
@@ -109,6 +114,7 @@ class VgdpFrankaEnv(EnvConfig):
     episode_length: int | None = None
     depth_output_unit: str = "mm"
     depth_noise: str = "none"
+    camera_fault: str = "none"
     video_size: int | None = 256
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
@@ -122,6 +128,8 @@ class VgdpFrankaEnv(EnvConfig):
             raise ValueError(f"--env.split must be one of {list(SPLITS)}, got {self.split!r}.")
         if self.depth_noise not in DEPTH_NOISE_NAMES:
             raise ValueError(f"--env.depth_noise must be one of {list(DEPTH_NOISE_NAMES)}, got {self.depth_noise!r}.")
+        if self.camera_fault not in CAMERA_FAULTS:
+            raise ValueError(f"--env.camera_fault must be one of {list(CAMERA_FAULTS)}, got {self.camera_fault!r}.")
         size = self.image_size
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(8,)),
@@ -157,6 +165,7 @@ class VgdpFrankaEnv(EnvConfig):
             "fps": self.fps,
             "episode_length": self.episode_length,
             "depth_noise": self.depth_noise,
+            "camera_fault": self.camera_fault,
             "video_size": self.video_size,
         }
 

@@ -14,13 +14,16 @@ control period (1/fps s).
 With ``depth_noise`` other than ``"none"`` the depth is passed through the RGB-D sensor error model of
 ``lerobot_vgdp.sim.depth_noise``, its strength drawn per episode from the split's pool; the noise draws come from a
 generator seeded at the end of ``reset`` from the env's RNG, so a seed gives the same scene as without noise and the
-same noisy depth every time.
+same noisy depth every time. With ``camera_fault`` the RGB frames are black (``"rgb"``) or the depth frames all zero
+(``"depth"``) from the first step on, after the rest of the observation was made as without the fault; the videos of
+``render()`` still show the scene.
 """
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
+from lerobot_vgdp.envs.configs import CAMERA_FAULTS
 from lerobot_vgdp.sim import franka_model
 from lerobot_vgdp.sim.depth_noise import apply_depth_noise, check_depth_noise_name, sample_depth_noise
 from lerobot_vgdp.sim.expert import ScriptedExpert
@@ -71,6 +74,7 @@ class FrankaRGBDEnv(gym.Env):
         render_images: False skips rendering (``pixels/front`` and ``front_depth`` stay all zeros) for uses that
             need only the state, such as measuring expert success; the rest of the observation is unchanged.
         depth_noise: Depth-sensor error model (``"none"``, ``"realsense"``, ``"heavy"``; see the module docstring).
+        camera_fault: Failed camera stream (``"none"``, ``"rgb"``, ``"depth"``; see the module docstring).
         video_size: Square side of the ``render()`` frames (what ``lerobot-eval`` writes as videos); None = the
             observation's own image. A second renderer of the same camera draws them, created at the first
             ``render()``, so observations cost the same when no video is recorded.
@@ -80,10 +84,13 @@ class FrankaRGBDEnv(gym.Env):
 
     def __init__(self, task: str = "close_box", level: int = 0, split: str = "iid", image_size: int = 128,
                  fps: int = 10, episode_length: int | None = None, render_mode: str = "rgb_array",
-                 render_images: bool = True, depth_noise: str = "none", video_size: int | None = None):
+                 render_images: bool = True, depth_noise: str = "none", camera_fault: str = "none",
+                 video_size: int | None = None):
         self.task = get_task(task)
         check_level_and_split(level, split)
         check_depth_noise_name(depth_noise)
+        if camera_fault not in CAMERA_FAULTS:
+            raise ValueError(f"'camera_fault' must be one of {list(CAMERA_FAULTS)}, got {camera_fault!r}.")
         for name, size in (("image_size", image_size), ("video_size", video_size)):
             if (size is not None or name == "image_size") and not (isinstance(size, int) and 16 <= size <= 1024):
                 raise ValueError(f"'{name}' must be an integer in [16, 1024], got {size!r}.")
@@ -92,6 +99,7 @@ class FrankaRGBDEnv(gym.Env):
         self.level, self.split, self.image_size, self.fps, self.render_mode = level, split, image_size, fps, render_mode
         self.render_images = render_images
         self.depth_noise_name = depth_noise
+        self.camera_fault = camera_fault
         self.depth_noise, self.depth_noise_strength, self._noise_rng = None, 0.0, None
         self.metadata = {**self.metadata, "render_fps": fps}
         self.max_episode_steps = episode_length or self.task.max_steps
@@ -106,6 +114,7 @@ class FrankaRGBDEnv(gym.Env):
         self.colored = tuple(item.name for item in (*self.task.objects, *self.task.containers))
         self._define_spaces()
         self._rgb = np.zeros((image_size, image_size, 3), dtype=np.uint8)
+        self._blank_rgb = np.zeros_like(self._rgb)
         self._blank_depth = np.zeros((image_size, image_size), dtype=np.float32)
         self.steps = 0
 
@@ -177,8 +186,11 @@ class FrankaRGBDEnv(gym.Env):
                 depth = apply_depth_noise(depth, self.depth_noise, self._noise_rng, rgb=self._rgb)
         else:
             depth = self._blank_depth
+        rgb = self._blank_rgb if self.camera_fault == "rgb" else self._rgb
+        if self.camera_fault == "depth":
+            depth = self._blank_depth
         return {
-            "pixels": {"front": self._rgb},
+            "pixels": {"front": rgb},
             "front_depth": depth[..., None],
             "front_extrinsics": self.camera.extrinsics(self.data).astype(np.float32).ravel(),
             "agent_pos": franka_model.read_state(self.data, self.indices),
