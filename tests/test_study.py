@@ -29,7 +29,7 @@ if key not in successes:
 out = Path(opts["output_dir"])
 overall = {"pc_success": successes[key], "n_episodes": int(opts["eval.n_episodes"]),
            "video_paths": [str(out / "videos" / "eval_episode_0.mp4")]}
-(out / "eval_info.json").write_text(json.dumps({"overall": overall}))
+(out / "eval_info.json").write_text(json.dumps({"overall": overall, "fake_eval_options": opts}))
 """
 
 
@@ -143,6 +143,29 @@ def test_interrupted_study_resumes_without_rerunning_finished_cells(tmp_path, fa
                               levels=[0], episodes=5, eval_command=command))
 
 
+def test_a_camera_fault_and_seed_reach_lerobot_eval_and_the_cell_record(tmp_path, fake_eval):
+    command, launches, table, checkpoint = fake_eval
+    table.write_text(json.dumps({"a/close_box/0/ood": 40.0}))
+    main([f"--policy=a={checkpoint}", "--tasks", "close_box", "--levels", "0", "--splits", "ood", "--episodes", "2",
+          "--seed", "1000000", "--camera-fault", "rgb", f"--output-dir={tmp_path / 'study'}",
+          f"--eval-command={shlex.join(command)}"])
+    cell = cell_dir(tmp_path / "study" / "runs", "a", "close_box", 0, "ood")
+    options = json.loads((cell / "eval_info.json").read_text())["fake_eval_options"]
+    assert options["env.camera_fault"] == "rgb" and options["seed"] == "1000000"
+    assert json.loads((cell / "cell.json").read_text())["camera_fault"] == "rgb"
+    with pytest.raises(ValueError, match="camera_fault: 'rgb' then, 'depth' now"):  # no mixing in one folder
+        run_study(StudyConfig(policies={"a": checkpoint}, output_dir=tmp_path / "study", tasks=["close_box"],
+                              levels=[0], splits=["ood"], episodes=2, seed=1000000, camera_fault="depth",
+                              eval_command=command))
+    # Without the options the command and the record stay as before they existed.
+    main([f"--policy=a={checkpoint}", "--tasks", "close_box", "--levels", "0", "--splits", "ood", "--episodes", "2",
+          f"--output-dir={tmp_path / 'plain'}", f"--eval-command={shlex.join(command)}"])
+    plain = cell_dir(tmp_path / "plain" / "runs", "a", "close_box", 0, "ood")
+    plain_options = json.loads((plain / "eval_info.json").read_text())["fake_eval_options"]
+    assert not {"env.camera_fault", "seed"} & plain_options.keys()
+    assert not {"camera_fault", "seed"} & json.loads((plain / "cell.json").read_text()).keys()
+
+
 def test_cli_runs_the_study_then_rewrites_the_report(tmp_path, fake_eval, capsys):
     command, launches, table, checkpoint = fake_eval
     table.write_text(json.dumps({"a/stack_cube/2/iid": 30.0, "a/stack_cube/2/ood": 10.0}))
@@ -171,6 +194,8 @@ def test_cli_runs_the_study_then_rewrites_the_report(tmp_path, fake_eval, capsys
         (["--policy", "a={ckpt}", "--levels", "3"], "Unknown value 3 in --levels"),
         (["--policy", "a={ckpt}", "--splits", "test"], "Unknown value 'test' in --splits"),
         (["--policy", "a={ckpt}", "--episodes", "0"], "--episodes must be a positive integer"),
+        (["--policy", "a={ckpt}", "--seed", "-1"], "--seed must be a non-negative integer, got -1"),
+        (["--policy", "a={ckpt}", "--camera-fault", "ir"], "--camera-fault: invalid choice: 'ir'"),
         ([], "at least one --policy"),
         (["--report-only"], "holds no finished cell"),
     ],

@@ -12,7 +12,7 @@ Given checkpoints instead of a preset, it only evaluates:
 
     vgdp-study --policy vgdp=outputs/vgdp/checkpoints/last/pretrained_model --policy dp=outputs/dp/... \
         [--tasks close_box stack_cube] [--levels 0 1 2] [--splits iid ood] [--episodes 50] [--image-size 128] \
-        [--episode-length N] [--device cuda] [--output-dir outputs/study]
+        [--episode-length N] [--device cuda] [--seed N] [--camera-fault rgb|depth] [--output-dir outputs/study]
     vgdp-study --report-only --output-dir outputs/study
 
 Cells already evaluated (``<output-dir>/runs/<policy>/<task>/level<L>/<split>/eval_info.json``) are skipped, so
@@ -28,7 +28,7 @@ import os
 import shlex
 from pathlib import Path
 
-from lerobot_vgdp.envs.configs import LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyStepError
 from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
@@ -71,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--image-size", type=int, default=128, help="as the policies were trained on")
     parser.add_argument("--episode-length", type=int, default=None, help="steps per episode (default: the task's)")
     parser.add_argument("--device", default="cpu", help="torch device of the policies")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="lerobot-eval's --seed (default its own); a preset's eval.seed gives its cells' episodes")
+    parser.add_argument("--camera-fault", default="none", choices=CAMERA_FAULTS,
+                        help="a camera stream that fails in every episode (--env.camera_fault)")
     parser.add_argument("--output-dir", type=Path, default=None,
                         help="results and report (default results/<preset> with --preset, else outputs/study)")
     parser.add_argument("--eval-command", type=shlex.split, default=None,
@@ -91,7 +95,8 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> StudyC
         return StudyConfig(
             policies=dict(args.policy), output_dir=args.output_dir, tasks=args.tasks, levels=args.levels,
             splits=args.splits, episodes=args.episodes, image_size=args.image_size,
-            episode_length=args.episode_length, device=args.device, **optional,
+            episode_length=args.episode_length, device=args.device, seed=args.seed, camera_fault=args.camera_fault,
+            **optional,
         )
     except ValueError as error:
         parser.error(str(error))

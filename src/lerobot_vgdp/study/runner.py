@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.envs.configs import LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, log_tail, run_logged
 from lerobot_vgdp.study.report import EVAL_INFO, cell_dir
@@ -70,6 +70,10 @@ class StudyConfig:
         image_size: Camera image side in pixels (``--env.image_size``); must match what the policy was trained on.
         episode_length: Steps per episode (``--env.episode_length``); None = each task's own length.
         device: Torch device of the policy (``--policy.device``).
+        seed: ``lerobot-eval``'s ``--seed`` (the episodes' scene seeds start from it); None = its default. A study
+            preset's ``eval.seed`` here gives the episodes of that preset's cells.
+        camera_fault: ``--env.camera_fault``: ``"none"``, or the camera stream that fails for every episode
+            (``"rgb"``, ``"depth"``), to measure the policies acting on the other modality.
         eval_command: Command prefix that runs ``lerobot-eval``; default the one installed next to this Python.
     """
 
@@ -82,6 +86,8 @@ class StudyConfig:
     image_size: int = 128
     episode_length: int | None = None
     device: str = "cpu"
+    seed: int | None = None
+    camera_fault: str = "none"
     eval_command: list[str] = field(default_factory=default_eval_command)
 
     def __post_init__(self):
@@ -96,6 +102,10 @@ class StudyConfig:
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or value < 1):
                 raise ValueError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}.")
+        if self.seed is not None and (not isinstance(self.seed, int) or self.seed < 0):
+            raise ValueError(f"--seed must be a non-negative integer, got {self.seed!r}.")
+        if self.camera_fault not in CAMERA_FAULTS:
+            raise ValueError(f"--camera-fault must be one of {list(CAMERA_FAULTS)}, got {self.camera_fault!r}.")
         if not self.eval_command:
             raise ValueError("--eval-command must not be empty.")
 
@@ -139,9 +149,16 @@ class StudyCellError(StudyStepError):
     """A ``lerobot-eval`` run of the study failed; the message quotes the end of its log."""
 
 
+def _optional_settings(config: StudyConfig) -> dict[str, Any]:
+    """The settings that are left out at their default, so cells evaluated before they existed still match."""
+    return {name: value for name, value in (("seed", config.seed), ("camera_fault", config.camera_fault))
+            if value not in (None, "none")}
+
+
 def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[str]:
     """The ``lerobot-eval`` command line of one cell, evaluated into ``output_dir``."""
     episode_length = [] if config.episode_length is None else [f"--env.episode_length={config.episode_length}"]
+    optional = _optional_settings(config)
     return [
         *config.eval_command,
         f"--policy.path={config.policies[cell.policy]}",
@@ -151,9 +168,11 @@ def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[st
         f"--env.split={cell.split}",
         f"--env.image_size={config.image_size}",
         *episode_length,
+        *([f"--env.camera_fault={optional['camera_fault']}"] if "camera_fault" in optional else []),
         f"--eval.n_episodes={config.episodes}",
         "--eval.batch_size=1",
         f"--policy.device={config.device}",
+        *([f"--seed={optional['seed']}"] if "seed" in optional else []),
         f"--output_dir={output_dir}",
     ]
 
@@ -165,6 +184,7 @@ def _cell_settings(config: StudyConfig, cell: Cell) -> dict[str, Any]:
         "episodes": config.episodes,
         "image_size": config.image_size,
         "episode_length": config.episode_length,
+        **_optional_settings(config),
     }
 
 
