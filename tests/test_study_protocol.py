@@ -217,3 +217,32 @@ def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
     edited = load_preset(write_study(tmp_path, policies=policies))
     with pytest.raises(ValueError, match=r"changed: \['policies'\]"):
         Protocol(edited, output, tmp_path / "work", threads=1)._check_study_file()
+
+
+HOLD_THE_LOCK = """
+import sys, time
+from pathlib import Path
+from lerobot_vgdp.study.processes import exclusive_use
+with exclusive_use(Path(sys.argv[1])):
+    print("holding", flush=True)
+    time.sleep(120)
+"""
+
+
+def test_a_second_study_on_a_busy_work_dir_is_refused_naming_the_first(tmp_path):
+    from lerobot_vgdp.cli.study import main
+    from lerobot_vgdp.study.processes import exclusive_use
+
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_THE_LOCK, str(tmp_path / "work")], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert holder.stdout.readline().strip() == "holding"
+        with pytest.raises(SystemExit, match=rf"work is in use by another vgdp-study \(pid {holder.pid}, since"):
+            main(["--preset", str(write_study(tmp_path)), f"--output-dir={tmp_path / 'results'}",
+                  f"--work-dir={tmp_path / 'work'}", "--threads=1"])
+        assert not (tmp_path / "results").exists()  # refused before writing anything
+    finally:
+        holder.kill()
+        holder.wait()
+    with exclusive_use(tmp_path / "work"):  # the kernel dropped the killed holder's lock
+        assert (tmp_path / "work" / ".vgdp-study.lock").read_text().startswith(f"pid {os.getpid()},")

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.study.preset import PresetError, load_preset
-from lerobot_vgdp.study.processes import StudyStepError
+from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
 from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
 from lerobot_vgdp.study.readme import readme_section, update_readme
 from lerobot_vgdp.study.report import (
@@ -153,7 +153,7 @@ def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         protocol.run()
     except StudyStepError as error:
         raise SystemExit(f"{error}\nRerun the same command to resume: finished stages are kept.") from error
-    except ValueError as error:  # results of another study in --output-dir
+    except (ValueError, StudyInUseError) as error:  # results of another study in --output-dir, or a busy --work-dir
         raise SystemExit(str(error)) from error
     _report(output_dir, args.readme, preset.name)
 

@@ -5,19 +5,57 @@ they wait for a descheduled peer), so the study runs one subprocess at a time an
 MKL / OpenBLAS / llvmpipe threads; a user who works beside a running study passes ``--threads`` below the core count.
 """
 
+import fcntl
 import os
 import subprocess
 import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 # LP_NUM_THREADS: Mesa llvmpipe, the CPU renderer behind headless MuJoCo (EGL).
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "LP_NUM_THREADS")
 # Lines of a failed run's log quoted in the error.
 LOG_TAIL_LINES = 25
+LOCK_FILE = ".vgdp-study.lock"
 
 
 class StudyStepError(RuntimeError):
     """A subprocess of the study failed; the message quotes the end of its log."""
+
+
+class StudyInUseError(RuntimeError):
+    """Another process runs a study on the same folder."""
+
+
+@contextmanager
+def exclusive_use(folder: Path) -> Iterator[None]:
+    """Holds ``folder``'s study lock for the block, or raises :class:`StudyInUseError` naming its holder.
+
+    Two studies on one work dir would train into the same checkpoint folders and write into each other's logs. The
+    lock is an ``flock`` on ``folder/.vgdp-study.lock``, which the kernel releases when its process ends, so a
+    killed study never leaves its folder locked.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / LOCK_FILE).open("a+") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.seek(0)
+            holder = lock.read().strip() or "a process that did not say which"
+            raise StudyInUseError(
+                f"{folder} is in use by another vgdp-study ({holder}). Wait for it to finish or stop it (its "
+                "finished stages are kept), or give this study another --work-dir."
+            ) from None
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"pid {os.getpid()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
+        lock.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def cli_command(name: str) -> list[str]:

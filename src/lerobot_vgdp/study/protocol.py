@@ -19,7 +19,8 @@ Resuming: a stage whose result is in ``output_dir`` is never redone, a killed tr
 checkpoint (``--resume=true``), and finished datasets are reused. Every result of a run carries the ``run_id``
 of the training it came from; if a later stage needs a checkpoint that this machine no longer has (a study
 continued elsewhere from ``results/`` alone), the run is retrained and its earlier, unreproducible partial
-results are replaced, so a run never mixes two trainings. Only one subprocess runs at a time.
+results are replaced, so a run never mixes two trainings. Only one subprocess runs at a time, and only one study
+per work dir (a second one is refused while the first runs).
 """
 
 import json
@@ -33,7 +34,7 @@ from typing import Any
 
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.preset import StudyPreset
-from lerobot_vgdp.study.processes import StudyStepError, cli_command, run_logged
+from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit
 from lerobot_vgdp.study.report import (
     DEPTH_NOISE_DIR,
@@ -111,13 +112,14 @@ class Protocol:
     # ------------------------------------------------------------------ the whole study
     def run(self) -> list[Run]:
         """Runs every stage that has no result yet; returns the runs that did any work."""
-        self._check_study_file()
-        todo = [run for run in self.runs() if not all(path.is_file() for path in self.expected_results(run))]
-        logger.info(f"Study {self.preset.name}: {len(self.runs())} runs, {len(todo)} with stages left.")
-        for index, run in enumerate(todo, start=1):
-            logger.info(f"[{index}/{len(todo)}] {run}")
-            self.complete_run(run)
-        return todo
+        with exclusive_use(self.work_dir):
+            self._check_study_file()
+            todo = [run for run in self.runs() if not all(path.is_file() for path in self.expected_results(run))]
+            logger.info(f"Study {self.preset.name}: {len(self.runs())} runs, {len(todo)} with stages left.")
+            for index, run in enumerate(todo, start=1):
+                logger.info(f"[{index}/{len(todo)}] {run}")
+                self.complete_run(run)
+            return todo
 
     def _check_study_file(self) -> None:
         """Results of another preset (or of a changed one) must not be mixed into this folder."""
