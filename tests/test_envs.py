@@ -76,7 +76,7 @@ def test_task_names_match_the_registry():
 
 @pytest.mark.parametrize("task", ["close_box", "stack_cube"])
 def test_expert_succeeds_at_level_0(task):
-    env = FrankaRGBDEnv(task=task, level=0, image_size=IMAGE_SIZE)
+    env = FrankaRGBDEnv(task=task, level=0, image_size=IMAGE_SIZE, render_images=False)
     assert sum(run_expert(env, seed) for seed in range(2)) == 2
 
 
@@ -84,7 +84,9 @@ def test_expert_succeeds_at_level_0(task):
 @pytest.mark.parametrize("task", sorted(TASKS))
 @pytest.mark.parametrize(("level", "split"), [(0, "iid"), (0, "ood"), (2, "iid"), (2, "ood")])
 def test_expert_succeeds_on_every_task(task, level, split):
-    env = FrankaRGBDEnv(task=task, level=level, split=split, image_size=IMAGE_SIZE)
+    # The expert reads the simulator's state, not the camera: skipping the rendering (~80 % of an episode's time
+    # on llvmpipe) changes nothing it does.
+    env = FrankaRGBDEnv(task=task, level=level, split=split, image_size=IMAGE_SIZE, render_images=False)
     assert sum(run_expert(env, seed) for seed in range(3)) >= 3
 
 
