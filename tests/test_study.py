@@ -153,6 +153,9 @@ def test_a_camera_fault_and_seed_reach_lerobot_eval_and_the_cell_record(tmp_path
     options = json.loads((cell / "eval_info.json").read_text())["fake_eval_options"]
     assert options["env.camera_fault"] == "rgb" and options["seed"] == "1000000"
     assert json.loads((cell / "cell.json").read_text())["camera_fault"] == "rgb"
+    provenance = json.loads((cell / "eval_info.json").read_text())["vgdp_study"]
+    assert "--env.camera_fault=rgb" in provenance["command"] and f"--output_dir={cell}" in provenance["command"]
+    assert provenance["hardware"]["cores"] >= 1 and provenance["commit"] and provenance["wall_s"] >= 0
     with pytest.raises(ValueError, match="camera_fault: 'rgb' then, 'depth' now"):  # no mixing in one folder
         run_study(StudyConfig(policies={"a": checkpoint}, output_dir=tmp_path / "study", tasks=["close_box"],
                               levels=[0], splits=["ood"], episodes=2, seed=1000000, camera_fault="depth",

@@ -4,7 +4,8 @@ Each cell is evaluated into a hidden ``.<split>.partial`` folder next to its fin
 only after ``lerobot-eval`` succeeded, so a cell folder holding ``eval_info.json`` is always a complete run
 (``lerobot-eval`` writes that file non-atomically). A rerun of an interrupted study skips those cells and redoes
 the rest. Next to ``eval_info.json`` the runner writes ``cell.json`` (the checkpoint and settings of the run), so a
-rerun with other settings into the same folder fails instead of mixing runs.
+rerun with other settings into the same folder fails instead of mixing runs, and adds to ``eval_info.json`` where the
+numbers came from (``vgdp_study``: the command, its wall time, the hardware and the project commit).
 
 Policies and envs are reached only through ``lerobot-eval``: this module never imports the policy or MuJoCo.
 """
@@ -14,6 +15,7 @@ import logging
 import os
 import re
 import shutil
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +23,7 @@ from typing import Any
 from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, log_tail, run_logged
+from lerobot_vgdp.study.provenance import hardware, project_commit
 from lerobot_vgdp.study.report import EVAL_INFO, cell_dir
 
 CELL_INFO = "cell.json"
@@ -219,6 +222,7 @@ def _run_cell(config: StudyConfig, cell: Cell, final_dir: Path) -> None:
     shutil.rmtree(partial_dir, ignore_errors=True)  # left by an interrupted run
     partial_dir.mkdir(parents=True)
     log_path = partial_dir / EVAL_LOG
+    began = time.monotonic()
     try:
         run_logged(eval_arguments(config, cell, partial_dir), log_path, f"lerobot-eval of {cell}", threads=None)
     except StudyStepError as error:
@@ -229,6 +233,10 @@ def _run_cell(config: StudyConfig, cell: Cell, final_dir: Path) -> None:
                              f"{log_tail(log_path)}")
     # lerobot-eval records absolute video paths, which must point into the final folder after the rename.
     info = _replace_paths(json.loads(info_path.read_text()), str(partial_dir), str(final_dir))
+    threads = os.environ.get("OMP_NUM_THREADS")
+    info["vgdp_study"] = {"command": eval_arguments(config, cell, final_dir),
+                          "wall_s": round(time.monotonic() - began, 1), "commit": project_commit(),
+                          "hardware": hardware(int(threads) if threads and threads.isdigit() else None)}
     write_json_atomically(info_path, info)
     write_json_atomically(partial_dir / CELL_INFO, _cell_settings(config, cell))
     # A folder without eval_info.json at the final path is no finished cell (e.g. made by hand): replace it.
