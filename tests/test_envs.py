@@ -4,11 +4,12 @@ import os
 import subprocess
 import sys
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
 
-from lerobot_vgdp.envs.configs import TASK_NAMES, VgdpFrankaEnv
+from lerobot_vgdp.envs.configs import GYM_ID, TASK_NAMES, VgdpFrankaEnv
 from lerobot_vgdp.sim import franka_model
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.sim.randomization import CAMERA_OFFSET_POOLS, HUE_POOLS, TABLE_POSE_POOLS, TEXTURE_POOLS
@@ -215,10 +216,11 @@ def test_bad_arguments_give_clear_errors():
 
 def test_a_camera_fault_blanks_one_stream_and_leaves_the_scene_and_the_other_stream():
     def episode(fault: str) -> list[dict]:
-        env = FrankaRGBDEnv(task="close_box", level=2, split="ood", image_size=32, camera_fault=fault)
+        env = gym.make(GYM_ID, **VgdpFrankaEnv(level=2, split="ood", image_size=32, camera_fault=fault).gym_kwargs)
         frames = [env.reset(seed=3)[0]]
         action = np.append(franka_model.HOME_QPOS + 0.05, 0.02).astype(np.float32)
         frames += [env.step(action)[0] for _ in range(2)]
+        assert env.render().std() > 0  # the videos still show the scene
         env.close()
         return frames
 

@@ -11,6 +11,7 @@ import pytest
 
 from lerobot_vgdp.cli.study import main
 from lerobot_vgdp.study import CellResult, StudyCellError, StudyConfig, build_report, load_results, run_study
+from lerobot_vgdp.study.readme import BEGIN, END
 from lerobot_vgdp.study.report import cell_dir, relative_dispersion, report_markdown
 
 # Stands in for lerobot-eval: logs each launch, then writes eval_info.json with the success of a table, or fails
@@ -156,10 +157,18 @@ def test_a_camera_fault_and_seed_reach_lerobot_eval_and_the_cell_record(tmp_path
     provenance = json.loads((cell / "eval_info.json").read_text())["vgdp_study"]
     assert "--env.camera_fault=rgb" in provenance["command"] and f"--output_dir={cell}" in provenance["command"]
     assert provenance["hardware"]["cores"] >= 1 and provenance["commit"] and provenance["wall_s"] >= 0
+    same_cell = {"policies": {"a": checkpoint}, "output_dir": tmp_path / "study", "tasks": ["close_box"],
+                 "levels": [0], "splits": ["ood"], "episodes": 2, "eval_command": command}
     with pytest.raises(ValueError, match="camera_fault: 'rgb' then, 'depth' now"):  # no mixing in one folder
-        run_study(StudyConfig(policies={"a": checkpoint}, output_dir=tmp_path / "study", tasks=["close_box"],
-                              levels=[0], splits=["ood"], episodes=2, seed=1000000, camera_fault="depth",
-                              eval_command=command))
+        run_study(StudyConfig(**same_cell, seed=1000000, camera_fault="depth"))
+    with pytest.raises(ValueError, match="seed: 1000000 then, None now, camera_fault: 'rgb' then, 'none' now"):
+        run_study(StudyConfig(**same_cell))  # leaving the options out is a change too
+    # The README shows the stock lerobot-eval line of a cell, whatever program launched it.
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{BEGIN}\n{END}\n")
+    main(["--report-only", f"--output-dir={tmp_path / 'study'}", f"--readme={readme}"])
+    assert ("lerobot-eval --policy.path=<checkpoint>/pretrained_model --env.type=vgdp_franka --env.task=close_box"
+            in readme.read_text())
     # Without the options the command and the record stay as before they existed.
     main([f"--policy=a={checkpoint}", "--tasks", "close_box", "--levels", "0", "--splits", "ood", "--episodes", "2",
           f"--output-dir={tmp_path / 'plain'}", f"--eval-command={shlex.join(command)}"])
@@ -199,6 +208,7 @@ def test_cli_runs_the_study_then_rewrites_the_report(tmp_path, fake_eval, capsys
         (["--policy", "a={ckpt}", "--episodes", "0"], "--episodes must be a positive integer"),
         (["--policy", "a={ckpt}", "--seed", "-1"], "--seed must be a non-negative integer, got -1"),
         (["--policy", "a={ckpt}", "--camera-fault", "ir"], "--camera-fault: invalid choice: 'ir'"),
+        (["--preset", "smoke", "--camera-fault", "rgb"], "--seed and --camera-fault evaluate given checkpoints"),
         ([], "at least one --policy"),
         (["--report-only"], "holds no finished cell"),
     ],

@@ -220,29 +220,42 @@ def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
 
 
 HOLD_THE_LOCK = """
-import sys, time
+import sys
 from pathlib import Path
-from lerobot_vgdp.study.processes import exclusive_use
+from lerobot_vgdp.study.processes import exclusive_use, run_logged
 with exclusive_use(Path(sys.argv[1])):
     print("holding", flush=True)
-    time.sleep(120)
+    run_logged([sys.executable, "-c", "import time; time.sleep(120)"], Path(sys.argv[1]) / "child.log", "a child",
+               threads=1)
 """
 
 
-def test_a_second_study_on_a_busy_work_dir_is_refused_naming_the_first(tmp_path):
+def test_a_second_study_on_a_busy_work_dir_is_refused_while_the_first_or_its_subprocess_runs(tmp_path):
     from lerobot_vgdp.cli.study import main
-    from lerobot_vgdp.study.processes import exclusive_use
+    from lerobot_vgdp.study.processes import StudyInUseError, exclusive_use
 
-    holder = subprocess.Popen([sys.executable, "-c", HOLD_THE_LOCK, str(tmp_path / "work")], stdout=subprocess.PIPE,
-                              text=True)
+    work = tmp_path / "work"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_THE_LOCK, str(work)], stdout=subprocess.PIPE, text=True,
+                              start_new_session=True)
     try:
         assert holder.stdout.readline().strip() == "holding"
         with pytest.raises(SystemExit, match=rf"work is in use by another vgdp-study \(pid {holder.pid}, since"):
             main(["--preset", str(write_study(tmp_path)), f"--output-dir={tmp_path / 'results'}",
-                  f"--work-dir={tmp_path / 'work'}", "--threads=1"])
+                  f"--work-dir={work}", "--threads=1"])
         assert not (tmp_path / "results").exists()  # refused before writing anything
-    finally:
-        holder.kill()
+        os.kill(holder.pid, signal.SIGKILL)  # the study dies; the subprocess it started runs on
         holder.wait()
-    with exclusive_use(tmp_path / "work"):  # the kernel dropped the killed holder's lock
-        assert (tmp_path / "work" / ".vgdp-study.lock").read_text().startswith(f"pid {os.getpid()},")
+        with (pytest.raises(StudyInUseError, match="or by a subprocess it started that is still running"),
+              exclusive_use(work)):
+            pass
+    finally:
+        os.killpg(holder.pid, signal.SIGKILL)
+    deadline = time.monotonic() + 30
+    while True:  # the kernel drops the lock once the last process holding it is gone
+        try:
+            with exclusive_use(work):
+                assert (work / ".vgdp-study.lock").read_text().startswith(f"pid {os.getpid()},")
+            break
+        except StudyInUseError:
+            assert time.monotonic() < deadline, "the lock outlived every process that held it"
+            time.sleep(0.2)

@@ -140,6 +140,9 @@ def _report(output_dir: Path, readme: Path | None = None, preset_name: str | Non
 def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.policy:
         parser.error("--preset trains its own policies; it takes no --policy (that mode evaluates checkpoints).")
+    if args.seed is not None or args.camera_fault != "none":
+        parser.error("--seed and --camera-fault evaluate given checkpoints (--policy); a preset takes its "
+                     f"evaluation from its file, got --seed {args.seed} --camera-fault {args.camera_fault}.")
     if args.threads is not None and args.threads < 1:
         parser.error(f"--threads must be a positive integer, got {args.threads}.")
     try:

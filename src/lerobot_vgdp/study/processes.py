@@ -29,13 +29,19 @@ class StudyInUseError(RuntimeError):
     """Another process runs a study on the same folder."""
 
 
+# File descriptors of the study locks this process holds; every subprocess of `run_logged` inherits them.
+_held_locks: list[int] = []
+
+
 @contextmanager
 def exclusive_use(folder: Path) -> Iterator[None]:
     """Holds ``folder``'s study lock for the block, or raises :class:`StudyInUseError` naming its holder.
 
-    Two studies on one work dir would train into the same checkpoint folders and write into each other's logs. The
-    lock is an ``flock`` on ``folder/.vgdp-study.lock``, which the kernel releases when its process ends, so a
-    killed study never leaves its folder locked.
+    Two studies on one folder would train into the same checkpoint folders, write into each other's logs or delete
+    each other's partial results. The lock is an ``flock`` on ``folder/.vgdp-study.lock``. It belongs to the open
+    file, which the subprocesses started meanwhile inherit, so it lasts until the study and every training or
+    evaluation it started have ended: a killed study whose ``lerobot-train`` still runs keeps the folder locked, and
+    one that is gone with all its subprocesses leaves it free.
     """
     folder.mkdir(parents=True, exist_ok=True)
     with (folder / LOCK_FILE).open("a+") as lock:
@@ -45,16 +51,19 @@ def exclusive_use(folder: Path) -> Iterator[None]:
             lock.seek(0)
             holder = lock.read().strip() or "a process that did not say which"
             raise StudyInUseError(
-                f"{folder} is in use by another vgdp-study ({holder}). Wait for it to finish or stop it (its "
-                "finished stages are kept), or give this study another --work-dir."
+                f"{folder} is in use by another vgdp-study ({holder}), or by a subprocess it started that is still "
+                "running. Wait for it to finish or stop it and its subprocesses (finished stages are kept), or give "
+                "this study another folder."
             ) from None
         lock.seek(0)
         lock.truncate()
         lock.write(f"pid {os.getpid()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
         lock.flush()
+        _held_locks.append(lock.fileno())
         try:
             yield
         finally:
+            _held_locks.remove(lock.fileno())
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
@@ -84,7 +93,8 @@ def run_logged(command: list[str], log_path: Path, what: str, threads: int | Non
         log.write(f"$ {' '.join(command)}\n")
         log.flush()
         returncode = subprocess.run(
-            command, stdout=log, stderr=subprocess.STDOUT, env=subprocess_environment(threads)
+            command, stdout=log, stderr=subprocess.STDOUT, env=subprocess_environment(threads),
+            pass_fds=tuple(_held_locks),
         ).returncode
     if returncode != 0:
         raise StudyStepError(f"{what} failed (exit status {returncode}); full log: {log_path}\n{log_tail(log_path)}")

@@ -112,9 +112,10 @@ def _eval_command(report_dir: Path, report: dict) -> list[str]:
             continue
         command = json.loads(path.read_text()).get("vgdp_study", {}).get("command")
         if command:
+            arguments = command[next(i for i, a in enumerate(command) if a.startswith("--")):]  # after the program
             shown = ["lerobot-eval"] + [
                 "--policy.path=<checkpoint>/pretrained_model" if a.startswith("--policy.path=") else a
-                for a in command[1:] if not a.startswith("--output_dir=")
+                for a in arguments if not a.startswith("--output_dir=")
             ]
             return ["Each cell is one stock evaluation, e.g.:", "", "```bash", " ".join(shown), "```", ""]
     return []

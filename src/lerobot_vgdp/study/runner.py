@@ -22,7 +22,7 @@ from typing import Any
 
 from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
-from lerobot_vgdp.study.processes import StudyStepError, cli_command, log_tail, run_logged
+from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, log_tail, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit
 from lerobot_vgdp.study.report import EVAL_INFO, cell_dir
 
@@ -152,10 +152,14 @@ class StudyCellError(StudyStepError):
     """A ``lerobot-eval`` run of the study failed; the message quotes the end of its log."""
 
 
+# Settings a cell records only where they differ from these defaults, so cells evaluated before they existed match.
+OPTIONAL_SETTINGS = {"seed": None, "camera_fault": "none"}
+
+
 def _optional_settings(config: StudyConfig) -> dict[str, Any]:
-    """The settings that are left out at their default, so cells evaluated before they existed still match."""
-    return {name: value for name, value in (("seed", config.seed), ("camera_fault", config.camera_fault))
-            if value not in (None, "none")}
+    """Those of ``OPTIONAL_SETTINGS`` that ``config`` sets to something other than their default."""
+    return {name: getattr(config, name) for name, default in OPTIONAL_SETTINGS.items()
+            if getattr(config, name) != default}
 
 
 def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[str]:
@@ -196,8 +200,9 @@ def _check_done_cell(final_dir: Path, settings: dict[str, Any]) -> None:
     info_path = final_dir / CELL_INFO
     if not info_path.is_file():  # evaluated by hand into the layout: nothing to compare against
         return
-    previous = json.loads(info_path.read_text())
-    changed = {key: (previous.get(key), value) for key, value in settings.items() if previous.get(key) != value}
+    previous = {**OPTIONAL_SETTINGS, **json.loads(info_path.read_text())}
+    current = {**OPTIONAL_SETTINGS, **settings}
+    changed = {key: (previous.get(key), value) for key, value in current.items() if previous.get(key) != value}
     if changed:
         details = ", ".join(f"{key}: {old!r} then, {new!r} now" for key, (old, new) in changed.items())
         raise ValueError(
@@ -234,7 +239,8 @@ def _run_cell(config: StudyConfig, cell: Cell, final_dir: Path) -> None:
     # lerobot-eval records absolute video paths, which must point into the final folder after the rename.
     info = _replace_paths(json.loads(info_path.read_text()), str(partial_dir), str(final_dir))
     threads = os.environ.get("OMP_NUM_THREADS")
-    info["vgdp_study"] = {"command": eval_arguments(config, cell, final_dir),
+    info["vgdp_study"] = {"command": eval_arguments(config, cell, final_dir), "seed": config.seed,
+                          "camera_fault": config.camera_fault,
                           "wall_s": round(time.monotonic() - began, 1), "commit": project_commit(),
                           "hardware": hardware(int(threads) if threads and threads.isdigit() else None)}
     write_json_atomically(info_path, info)
@@ -255,7 +261,8 @@ def run_study(config: StudyConfig) -> list[Cell]:
             done.append(cell)
     todo = [cell for cell in cells if cell not in done]
     logger.info(f"Study {config.output_dir}: {len(cells)} cells, {len(done)} already done, {len(todo)} to evaluate.")
-    for index, cell in enumerate(todo, start=1):
-        logger.info(f"[{index}/{len(todo)}] lerobot-eval {cell}")
-        _run_cell(config, cell, cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split))
+    with exclusive_use(config.output_dir):  # two studies would delete each other's partial cells
+        for index, cell in enumerate(todo, start=1):
+            logger.info(f"[{index}/{len(todo)}] lerobot-eval {cell}")
+            _run_cell(config, cell, cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split))
     return todo
