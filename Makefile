@@ -27,7 +27,7 @@ test: setup
 	$(BIN)/python -m pytest -q
 
 test-slow: setup
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -m slow --durations=12
 
 lint: setup
 	$(BIN)/ruff check src tests benchmarks examples scripts
