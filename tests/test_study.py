@@ -178,6 +178,20 @@ def test_a_camera_fault_and_seed_reach_lerobot_eval_and_the_cell_record(tmp_path
     assert not {"camera_fault", "seed"} & json.loads((plain / "cell.json").read_text()).keys()
 
 
+def test_a_second_evaluation_into_a_busy_output_dir_is_refused(tmp_path, fake_eval):
+    from lerobot_vgdp.study.processes import exclusive_use
+
+    command, launches, table, checkpoint = fake_eval
+    table.write_text(json.dumps({"a/close_box/0/iid": 50.0}))
+    argv = [f"--policy=a={checkpoint}", "--tasks", "close_box", "--levels", "0", "--splits", "iid", "--episodes", "1",
+            f"--output-dir={tmp_path / 'study'}", f"--eval-command={shlex.join(command)}"]
+    with exclusive_use(tmp_path / "study"), pytest.raises(SystemExit, match="study is in use by another vgdp-study"):
+        main(argv)
+    assert launched(launches) == []
+    main(argv)  # free again
+    assert launched(launches) == ["a/close_box/0/iid"]
+
+
 def test_cli_runs_the_study_then_rewrites_the_report(tmp_path, fake_eval, capsys):
     command, launches, table, checkpoint = fake_eval
     table.write_text(json.dumps({"a/stack_cube/2/iid": 30.0, "a/stack_cube/2/ood": 10.0}))

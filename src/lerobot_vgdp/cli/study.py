@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> None:
         run_study(config)
     except StudyCellError as error:
         raise SystemExit(f"{error}\nRerun the same command to resume: finished cells are kept.") from error
-    except ValueError as error:  # finished cells of other settings in --output-dir
+    except (ValueError, StudyInUseError) as error:  # finished cells of other settings, or a busy --output-dir
         raise SystemExit(str(error)) from error
     _report(config.output_dir)
 
