@@ -165,7 +165,8 @@ def _optional_settings(config: StudyConfig) -> dict[str, Any]:
 def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[str]:
     """The ``lerobot-eval`` command line of one cell, evaluated into ``output_dir``."""
     episode_length = [] if config.episode_length is None else [f"--env.episode_length={config.episode_length}"]
-    optional = _optional_settings(config)
+    camera_fault = [] if config.camera_fault == "none" else [f"--env.camera_fault={config.camera_fault}"]
+    seed = [] if config.seed is None else [f"--seed={config.seed}"]
     return [
         *config.eval_command,
         f"--policy.path={config.policies[cell.policy]}",
@@ -175,11 +176,11 @@ def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[st
         f"--env.split={cell.split}",
         f"--env.image_size={config.image_size}",
         *episode_length,
-        *([f"--env.camera_fault={optional['camera_fault']}"] if "camera_fault" in optional else []),
+        *camera_fault,
         f"--eval.n_episodes={config.episodes}",
         "--eval.batch_size=1",
         f"--policy.device={config.device}",
-        *([f"--seed={optional['seed']}"] if "seed" in optional else []),
+        *seed,
         f"--output_dir={output_dir}",
     ]
 
@@ -252,17 +253,18 @@ def _run_cell(config: StudyConfig, cell: Cell, final_dir: Path) -> None:
 
 def run_study(config: StudyConfig) -> list[Cell]:
     """Evaluates every cell of ``config`` that has no ``eval_info.json`` yet; returns the cells it evaluated."""
-    cells = config.cells()
-    done = []
-    for cell in cells:  # check every finished cell first: a settings mismatch fails before any long run
-        final_dir = cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split)
-        if (final_dir / EVAL_INFO).is_file():
-            _check_done_cell(final_dir, _cell_settings(config, cell))
-            done.append(cell)
-    todo = [cell for cell in cells if cell not in done]
-    logger.info(f"Study {config.output_dir}: {len(cells)} cells, {len(done)} already done, {len(todo)} to evaluate.")
     with exclusive_use(config.output_dir):  # two studies would delete each other's partial cells
+        cells = config.cells()
+        done = []
+        for cell in cells:  # check every finished cell first: a settings mismatch fails before any long run
+            final_dir = cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split)
+            if (final_dir / EVAL_INFO).is_file():
+                _check_done_cell(final_dir, _cell_settings(config, cell))
+                done.append(cell)
+        todo = [cell for cell in cells if cell not in done]
+        logger.info(f"Study {config.output_dir}: {len(cells)} cells, {len(done)} already done, "
+                    f"{len(todo)} to evaluate.")
         for index, cell in enumerate(todo, start=1):
             logger.info(f"[{index}/{len(todo)}] lerobot-eval {cell}")
             _run_cell(config, cell, cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split))
-    return todo
+        return todo
