@@ -1,4 +1,6 @@
-"""Test-wide settings: headless MuJoCo, offline Hub, caches and LeRobot's home inside the test's temp dir."""
+"""Test-wide settings: headless MuJoCo, offline Hub, caches and LeRobot's home inside the test's temp dir, and
+under pytest-xdist (``make test`` runs ``-n 2``) thread counts that share the cores among the workers: two torch
+processes that each spin one thread per core slow down about tenfold on 2 cores."""
 
 import os
 
@@ -6,6 +8,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+if "PYTEST_XDIST_WORKER_COUNT" in os.environ:  # set before torch is imported, and inherited by every subprocess
+    threads = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+    for variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(variable, threads)
 
 import pytest  # noqa: E402
 

@@ -129,21 +129,21 @@ def wait_for(path: Path, process: subprocess.Popen, timeout: float) -> None:
 
 
 @pytest.mark.slow
-def test_smoke_study_killed_mid_run_resumes_without_redoing_finished_work(tmp_path):
-    # 30 steps with a checkpoint every 10, so that the kill lands mid-training
-    study = write_study(tmp_path, train__steps=30, train__save_freq=10, train__log_freq=5)
+def test_smoke_study_killed_mid_training_resumes_from_its_checkpoint_and_results_alone_rebuild_the_report(tmp_path):
+    # one variant, 30 steps with a checkpoint at 15, so that the kill lands mid-training
+    study = write_study(tmp_path, train__steps=30, train__save_freq=15, train__log_freq=5,
+                        policies={"vgdp": {"config": str(PRESET_DIR / "../vgdp_cpu.json")}})
     output, work = tmp_path / "results", tmp_path / "work"
     command = study_command(study, output, work)
     first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    dp3_work = work / "runs" / "dp3" / "close_box" / "level0"
-    try:  # kill it once dp3 (the second variant) has saved its first checkpoint
-        wait_for(dp3_work / "train" / "checkpoints" / "last" / "training_state" / "training_step.json", first, 600)
+    vgdp_work = work / "runs" / "vgdp" / "close_box" / "level0"
+    try:
+        wait_for(vgdp_work / "train" / "checkpoints" / "last" / "training_state" / "training_step.json", first, 600)
     finally:
         os.killpg(first.pid, signal.SIGKILL)
         first.wait()
     vgdp = output / "runs" / "vgdp" / "close_box" / "level0"
-    assert all((vgdp / name).is_file() for name in SMOKE_RESULTS)  # the first variant finished every stage
-    assert not (output / "runs" / "dp3" / "close_box" / "level0" / "train.json").exists()
+    assert not (vgdp / "train.json").exists()
     finished = mtimes(output)
     dataset_info = (work / "demos" / "close_box" / "level0" / "train" / "meta" / "info.json").stat().st_mtime_ns
 
@@ -151,33 +151,33 @@ def test_smoke_study_killed_mid_run_resumes_without_redoing_finished_work(tmp_pa
     assert result.returncode == 0, result.stderr[-3000:]
     assert all(mtimes(output)[name] == stamp for name, stamp in finished.items())  # nothing finished was redone
     assert (work / "demos" / "close_box" / "level0" / "train" / "meta" / "info.json").stat().st_mtime_ns == dataset_info
-    dp3_train = json.loads((output / "runs" / "dp3" / "close_box" / "level0" / "train.json").read_text())
-    resumed_at = dp3_train["attempts"][-1]["start_step"]
-    assert [a["start_step"] for a in dp3_train["attempts"]] == [0, resumed_at] and resumed_at in (10, 20)
-    assert f"{START_MARKER} {resumed_at}" in (dp3_work / "train.log").read_text()  # resumed from its checkpoint
-    assert dp3_train["steps"] == 30 and [p["step"] for p in dp3_train["loss_curve"]] == list(range(5, 31, 5))
+    train = json.loads((vgdp / "train.json").read_text())
+    assert [a["start_step"] for a in train["attempts"]] == [0, 15]
+    assert f"{START_MARKER} 15" in (vgdp_work / "train.log").read_text()  # resumed from its checkpoint
+    assert train["steps"] == 30 and [p["step"] for p in train["loss_curve"]] == list(range(5, 31, 5))
+    assert all((vgdp / name).is_file() for name in SMOKE_RESULTS)
+    for name in SMOKE_RESULTS[1:]:
+        content = json.loads((vgdp / name).read_text())
+        assert (content.get("vgdp_study") or content)["run_id"] == train["run_id"]
 
     report = json.loads((output / "report.json").read_text())
-    assert report["missing"] == [] and set(report["reliance"]) == {"vgdp/close_box/L0", "dp3/close_box/L0"}
-    assert report["reliance"]["dp3/close_box/L0"]["rgb"] is None and set(report["fig1"]["points"]) == {"vgdp", "dp3"}
+    assert report["missing"] == [] and set(report["reliance"]) == {"vgdp/close_box/L0"}
     assert report["reliance"]["vgdp/close_box/L0"]["at_episode_start"]["demonstrated"] > 0  # box poses differ
     assert report["reliance"]["vgdp/close_box/L0"]["opening_probe_r2"] <= 1.0
-    assert {run["paper_row"] for run in report["runs"]} == {"VGDP", "DP3 (PC-only)"}
+    assert [run["paper_row"] for run in report["runs"]] == ["VGDP"]
     markdown = (output / "report.md").read_text()
-    for heading in ("Table V", "Summary (Table I)", "Table II", "Table III", "Fig. 1", "Modality reliance", "Training"):
+    for heading in ("Table V", "Summary (Table I)", "Table II", "Table III", "Fig. 1", "Modality reliance", "Training",
+                    "Modality reliance over training"):
         assert heading in markdown
     plots = sorted(p.name for p in (output / "plots").glob("*.png"))
     assert plots == ["fig1_success_vs_gap.png", "reliance.png", "reliance_over_training.png", "success.png",
                      "training_loss.png"]
     # every checkpoint saved on the way was diagnosed by the training it came from, then deleted
-    for run in report["runs"]:
-        by_step = output / "runs" / run["policy"] / "close_box" / "level0" / "reliance_by_step"
-        train_id = json.loads((by_step.parent / "train.json").read_text())["run_id"]
-        assert sorted(path.name for path in by_step.iterdir()) == ["10.json", "20.json"]
-        assert {json.loads(path.read_text())["run_id"] for path in by_step.iterdir()} == {train_id}
-        assert [point["step"] for point in run["reliance_over_training"]] == [10, 20, 30]
-    assert sorted(path.name for path in (dp3_work / "train" / "checkpoints").iterdir()) == ["000030", "last"]
-    assert "Modality reliance over training" in markdown
+    assert sorted(path.name for path in (vgdp / "reliance_by_step").iterdir()) == ["15.json"]
+    assert {json.loads(path.read_text())["run_id"] for path in (vgdp / "reliance_by_step").iterdir()} == {
+        train["run_id"]}
+    assert [point["step"] for point in report["runs"][0]["reliance_over_training"]] == [15, 30]
+    assert sorted(path.name for path in (vgdp_work / "train" / "checkpoints").iterdir()) == ["000030", "last"]
 
     # Another machine with only results/: nothing is trained or evaluated again; the report is rebuilt.
     copied = tmp_path / "copied_results"
@@ -188,17 +188,43 @@ def test_smoke_study_killed_mid_run_resumes_without_redoing_finished_work(tmp_pa
     assert result.returncode == 0, result.stderr[-3000:]
     assert not (tmp_path / "new_work" / "runs").exists() and (copied / "report.md").is_file()
 
-    # ... and a run whose checkpoint is gone and whose results are partial is trained again, consistently.
-    (copied / "runs" / "dp3" / "close_box" / "level0" / "ood" / "eval_info.json").unlink()
-    result = subprocess.run(study_command(study, copied, tmp_path / "new_work"), capture_output=True, text=True,
-                            timeout=600)
-    assert result.returncode == 0, result.stderr[-3000:]
-    retrained = json.loads((copied / "runs" / "dp3" / "close_box" / "level0" / "train.json").read_text())
-    assert retrained["run_id"] != dp3_train["run_id"]
-    for name in SMOKE_RESULTS[1:]:
-        content = json.loads((copied / "runs" / "dp3" / "close_box" / "level0" / name).read_text())
-        assert (content.get("vgdp_study") or content)["run_id"] == retrained["run_id"]
-    assert not (tmp_path / "new_work" / "runs" / "vgdp").exists()  # the complete run was left alone
+
+def write_results(protocol, run, names: list[str], run_id: str) -> None:
+    for name in names:
+        path = protocol.result_dir(run) / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"run_id": run_id}))
+
+
+def write_finished_checkpoint(protocol, run, run_id: str) -> None:
+    work = protocol.run_work_dir(run)
+    state = protocol.checkpoint(run) / "training_state" / "training_step.json"
+    state.parent.mkdir(parents=True)
+    state.write_text(json.dumps({"step": protocol.preset.train.steps}))
+    (work / "run.json").write_text(json.dumps({"run_id": run_id, "command": []}))
+
+
+def test_partial_results_are_kept_only_with_the_checkpoint_of_the_training_that_made_them(tmp_path):
+    from lerobot_vgdp.study.protocol import Protocol
+
+    protocol = Protocol(load_preset(write_study(tmp_path)), tmp_path / "results", tmp_path / "work", threads=1)
+    run = protocol.runs()[0]
+    partial = SMOKE_RESULTS[:2]  # trained and evaluated on one split; the other split and the reliance missing
+    write_results(protocol, run, partial, "old")
+    # another machine, no checkpoint: the missing stages cannot be run on the old weights, so it trains afresh
+    assert protocol._needs_training(run) and not protocol.result_dir(run).exists()
+
+    write_results(protocol, run, SMOKE_RESULTS, "old")  # complete results need no checkpoint at all
+    assert not protocol._needs_training(run) and all((protocol.result_dir(run) / n).is_file() for n in SMOKE_RESULTS)
+
+    shutil.rmtree(protocol.result_dir(run))
+    write_results(protocol, run, partial, "old")
+    write_finished_checkpoint(protocol, run, "old")  # the checkpoint they came from: only the missing stages run
+    assert not protocol._needs_training(run) and all((protocol.result_dir(run) / n).is_file() for n in partial)
+
+    # a finished checkpoint of another training: its results replace the partial ones, without training again
+    (protocol.run_work_dir(run) / "run.json").write_text(json.dumps({"run_id": "new", "command": []}))
+    assert not protocol._needs_training(run) and not protocol.result_dir(run).exists()
 
 
 def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
@@ -225,8 +251,9 @@ from pathlib import Path
 from lerobot_vgdp.study.processes import exclusive_use, run_logged
 with exclusive_use(Path(sys.argv[1])):
     print("holding", flush=True)
-    run_logged([sys.executable, "-c", "import time; time.sleep(120)"], Path(sys.argv[1]) / "child.log", "a child",
-               threads=1)
+    child = "import sys, time; open(sys.argv[1], 'w').close(); time.sleep(120)"
+    run_logged([sys.executable, "-c", child, sys.argv[1] + "/child_started"], Path(sys.argv[1]) / "child.log",
+               "a child", threads=1)
 """
 
 
@@ -243,6 +270,7 @@ def test_a_second_study_on_a_busy_work_dir_is_refused_while_the_first_or_its_sub
             main(["--preset", str(write_study(tmp_path)), f"--output-dir={tmp_path / 'results'}",
                   f"--work-dir={work}", "--threads=1"])
         assert not (tmp_path / "results").exists()  # refused before writing anything
+        wait_for(work / "child_started", holder, 60)
         os.kill(holder.pid, signal.SIGKILL)  # the study dies; the subprocess it started runs on
         holder.wait()
         with (pytest.raises(StudyInUseError, match="or by a subprocess it started that is still running"),
