@@ -9,14 +9,15 @@ export PYOPENGL_PLATFORM ?= egl
 .PHONY: setup demo test test-slow lint bench clean
 
 # scripts/find_python.sh finds a Python >= 3.12 itself ($PYTHON, python3.12/3.13/3.14 on PATH, or pyenv's).
-# The stamp is written only after a complete install, so an interrupted setup is redone. --no-compile: byte-compiling
-# all of site-packages (6 GB, mostly torch) takes ~2 min on 2 cores; Python compiles what it imports on first use.
+# The stamp is written only after a complete install, so an interrupted setup is redone. pip byte-compiles what it
+# installs (~2 min on 2 cores): with PYTHONDONTWRITEBYTECODE set, as here, nothing else ever writes a .pyc, and every
+# fresh interpreter the tests start would compile torch and LeRobot from source (the default suite took 2x longer).
 $(STAMP): pyproject.toml
 	@py=$$(scripts/find_python.sh) || exit 1; \
 	echo "using $$py ($$($$py --version))"; \
 	[ -x $(BIN)/python ] || $$py -m venv $(VENV)
 	$(BIN)/python -m pip install -q -U pip
-	$(BIN)/python -m pip install -q --no-compile -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
 setup: $(STAMP)
