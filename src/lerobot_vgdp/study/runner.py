@@ -154,6 +154,8 @@ class StudyCellError(StudyStepError):
 
 # Settings a cell records only where they differ from these defaults, so cells evaluated before they existed match.
 OPTIONAL_SETTINGS = {"seed": None, "camera_fault": "none"}
+# The lerobot-eval flag of each, passed only where it is set.
+OPTIONAL_FLAGS = {"seed": "--seed", "camera_fault": "--env.camera_fault"}
 
 
 def _optional_settings(config: StudyConfig) -> dict[str, Any]:
@@ -165,8 +167,7 @@ def _optional_settings(config: StudyConfig) -> dict[str, Any]:
 def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[str]:
     """The ``lerobot-eval`` command line of one cell, evaluated into ``output_dir``."""
     episode_length = [] if config.episode_length is None else [f"--env.episode_length={config.episode_length}"]
-    camera_fault = [] if config.camera_fault == "none" else [f"--env.camera_fault={config.camera_fault}"]
-    seed = [] if config.seed is None else [f"--seed={config.seed}"]
+    optional = [f"{OPTIONAL_FLAGS[name]}={value}" for name, value in _optional_settings(config).items()]
     return [
         *config.eval_command,
         f"--policy.path={config.policies[cell.policy]}",
@@ -176,11 +177,10 @@ def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[st
         f"--env.split={cell.split}",
         f"--env.image_size={config.image_size}",
         *episode_length,
-        *camera_fault,
         f"--eval.n_episodes={config.episodes}",
         "--eval.batch_size=1",
         f"--policy.device={config.device}",
-        *seed,
+        *optional,
         f"--output_dir={output_dir}",
     ]
 
