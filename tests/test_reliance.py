@@ -7,6 +7,7 @@ from policy_helpers import small_config, training_batch
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 from lerobot_vgdp.policy.reliance import (
     camera_features,
+    condition_scale,
     demonstrated_spread,
     measure_reliance,
     opening_probe_r2,
@@ -122,3 +123,25 @@ def test_camera_features_are_what_the_head_is_conditioned_on():
     conditioning = encoder(validity, *policy.absent_branches(validity)).view(6, policy.config.n_obs_steps, -1)
     state_width = encoder.state_encoder.feature_dim
     torch.testing.assert_close(features, conditioning[..., state_width:].flatten(start_dim=1))
+
+
+def test_condition_scale_is_the_size_of_the_state_and_camera_parts_and_of_their_variation_across_frames():
+    policy = policy_of()
+    window = window_of(policy)
+    scale = condition_scale(policy, window)
+    camera = camera_features(policy, window)
+    assert scale["camera"]["width"] == camera.shape[1]
+    assert scale["camera"]["magnitude"] == pytest.approx(camera.norm(dim=1).pow(2).mean().sqrt().item(), rel=1e-5)
+    deviation = camera - camera.mean(dim=0)
+    assert scale["camera"]["variation"] == pytest.approx(deviation.norm(dim=1).pow(2).mean().sqrt().item(), rel=1e-5)
+    assert 0 < scale["camera"]["variation"] < scale["camera"]["magnitude"]
+
+    same_frame = {key: value[:1].expand_as(value).clone() for key, value in window.items()}
+    repeated = condition_scale(policy, same_frame)
+    assert repeated["state"]["variation"] == pytest.approx(0.0, abs=1e-5)
+    assert repeated["camera"]["variation"] == pytest.approx(0.0, abs=1e-5)
+    assert repeated["state"]["magnitude"] > 0 and repeated["camera"]["magnitude"] > 0
+
+    doubled = {**window, "observation.state": window["observation.state"] * 2}  # the state part alone changes
+    assert condition_scale(policy, doubled)["camera"] == pytest.approx(scale["camera"])
+    assert condition_scale(policy, doubled)["state"]["variation"] != pytest.approx(scale["state"]["variation"])

@@ -301,6 +301,10 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
         write_eval_info(runs, policy, "close_box", level, "ood", ood)
         reliance = {"rgb": 0.2, "geometry": 0.1 if policy == "vgdp" else None, "state": 0.3, "noise": 0.5,
                     "removal": {"rgb": "absent_token"}}
+        if policy == "vgdp":
+            reliance["condition_scale"] = {"state": {"magnitude": 0.4, "variation": 0.25, "width": 128},
+                                           "camera": {"magnitude": 1.2, "variation": 0.12, "width": 1024}}
+            reliance["at_episode_start"] = {"condition_scale": {"camera": {"magnitude": 1.2, "variation": 0.11}}}
         write_run(runs, policy, level, configs[policy], reliance if level == 0 else None)
 
     records = load_runs(runs)
@@ -317,7 +321,8 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
 
     over_training = report["runs"][0]["reliance_over_training"]  # the intermediate checkpoint, then the final one
     assert [(point["step"], point["at_episode_start"]) for point in over_training] == [
-        (50, {"rgb": None, "geometry": None, "vision": 0.01, "state": None, "noise": 0.6, "demonstrated": 0.2}),
+        (50, {"rgb": None, "geometry": None, "vision": 0.01, "state": None, "noise": 0.6, "demonstrated": 0.2,
+              "condition_scale": None}),
         (100, None)]
     assert "reliance_over_training" not in report["runs"][1]  # dp L2: no reliance measured
 
@@ -332,6 +337,9 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
     assert "| dp | close_box | L0 | 0.200 | — | — | 0.300 | 0.500 |" in markdown  # no "all camera" recorded
     assert "| dp | close_box | L0 | 100 | 2 | 0.07 | 2.50 |" in markdown  # steps, epochs, hours, s/step
     assert "| dp | close_box | L0 | 50 | 0.010 | 0.600 | 0.200 | — | 0.300 | 0.500 | — |" in markdown
+    condition_scale = markdown.split("### Condition scale")[1].split("###")[0]
+    assert "| vgdp | close_box | L0 | 0.400 | 0.250 | 1.200 | 0.120 | 0.110 | 1024 |" in condition_scale
+    assert "| dp |" not in condition_scale  # its reliance recorded no condition scale
 
     # without its OOD cells (e.g. removed for re-evaluation) the report has no Fig. 1, and its old plot goes too
     write_report(tmp_path, build_report([r for r in load_results(runs) if r.split == "iid"], records), records)

@@ -8,7 +8,8 @@ Prints, and writes as JSON, how much the predicted action chunk changes (RMS, no
 RGB branch, the geometry branch, every camera branch or the robot state is taken away, next to the change from
 another diffusion noise draw, on ``--frames`` evenly spaced frames and (``at_episode_start``) on the first frame of
 every episode, where the state is the same for all and only the camera tells the scene apart (with how far the
-demonstrated openings differ, ``demonstrated``). With ``--probe-dataset-root`` (more episodes of the same task,
+demonstrated openings differ, ``demonstrated``), and on both the size of the state and camera parts of the
+diffusion head's condition (``condition_scale``). With ``--probe-dataset-root`` (more episodes of the same task,
 e.g. the training demonstrations) it also reports ``opening_probe``: how well the checkpoint's camera feature at
 the first frames of all those episodes predicts their demonstrated opening (leave-one-out R²). See
 :mod:`lerobot_vgdp.policy.reliance` for exactly what is measured.
@@ -54,7 +55,13 @@ def measure(args: argparse.Namespace) -> dict:
         load_checkpoint,
         open_dataset,
     )
-    from lerobot_vgdp.policy.reliance import camera_features, demonstrated_spread, measure_reliance, opening_probe_r2
+    from lerobot_vgdp.policy.reliance import (
+        camera_features,
+        condition_scale,
+        demonstrated_spread,
+        measure_reliance,
+        opening_probe_r2,
+    )
 
     checkpoint = load_checkpoint(args.checkpoint)
     dataset = open_dataset(checkpoint, args.dataset_root, args.repo_id)
@@ -64,7 +71,9 @@ def measure(args: argparse.Namespace) -> dict:
     config = checkpoint.policy.config
     result = {
         **asdict(measure_reliance(checkpoint.policy, spread.window, args.seed)),
-        "at_episode_start": {**asdict(at_start), "demonstrated": demonstrated_spread(openings.normalized_actions)},
+        "condition_scale": condition_scale(checkpoint.policy, spread.window),
+        "at_episode_start": {**asdict(at_start), "demonstrated": demonstrated_spread(openings.normalized_actions),
+                             "condition_scale": condition_scale(checkpoint.policy, openings.window)},
         "run_id": args.run_id,
         "checkpoint": str(args.checkpoint),
         "dataset": str(args.dataset_root),

@@ -31,6 +31,12 @@ the camera is replaced by its mean (``vision``); one that ignores it plays the s
 hands to the diffusion head) at the episodes' first frames predicts the demonstrated opening chunk linearly
 (ridge regression, leave-one-episode-out R²). A high R² with a low ``vision`` means the encoder sees the scene and
 the head does not act on it.
+
+:func:`condition_scale` measures the other candidate, the size of the condition itself: for the state part and
+the camera part of the vector the diffusion head is conditioned on, the RMS over frames of its norm
+(``magnitude``) and of its deviation from the mean over the frames (``variation``), the part that tells frames
+apart and the only part the head can act on. A camera part whose variation is small next to the state's would be
+outweighed by it however well it encodes the scene.
 """
 
 from dataclasses import dataclass
@@ -131,15 +137,32 @@ def demonstrated_spread(chunks: Tensor) -> float:
     return _chunk_distance(chunks, chunks.mean(dim=0, keepdim=True).expand_as(chunks))
 
 
-
-@torch.no_grad()
-def camera_features(policy: VGDPPolicy, window: dict[str, Tensor]) -> Tensor:
-    """The fused camera feature the diffusion head is conditioned on, (B, n_obs_steps * width)."""
+def _condition_parts(policy: VGDPPolicy, window: dict[str, Tensor]) -> dict[str, Tensor]:
+    """The "state" and "camera" parts of the condition the diffusion head receives, (B, n_obs_steps * width) each."""
     policy.eval()
     window = policy.with_validity(window)
     encoder = policy.inference_model.observation_encoder
     rgb_absent, geometry_absent = policy.absent_branches(window)
-    return encoder.fuse_modalities(encoder.encode_branches(window), rgb_absent, geometry_absent).flatten(start_dim=1)
+    branches = encoder.encode_branches(window)
+    camera = encoder.fuse_modalities(branches, rgb_absent, geometry_absent)
+    return {"state": branches["state"].flatten(start_dim=1), "camera": camera.flatten(start_dim=1)}
+
+
+@torch.no_grad()
+def camera_features(policy: VGDPPolicy, window: dict[str, Tensor]) -> Tensor:
+    """The fused camera feature the diffusion head is conditioned on, (B, n_obs_steps * width)."""
+    return _condition_parts(policy, window)["camera"]
+
+
+@torch.no_grad()
+def condition_scale(policy: VGDPPolicy, window: dict[str, Tensor]) -> dict[str, dict[str, float]]:
+    """``magnitude`` and ``variation`` (module docstring) of the state and camera parts over ``window``'s frames."""
+    scale = {}
+    for name, part in _condition_parts(policy, window).items():
+        deviation = part - part.mean(dim=0, keepdim=True)
+        scale[name] = {"magnitude": part.pow(2).sum(dim=1).mean().sqrt().item(),
+                       "variation": deviation.pow(2).sum(dim=1).mean().sqrt().item(), "width": part.shape[1]}
+    return scale
 
 
 def opening_probe_r2(features: Tensor, targets: Tensor, ridge: float = 10.0) -> float:

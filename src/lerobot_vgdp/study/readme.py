@@ -12,6 +12,7 @@ from pathlib import Path
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically
 from lerobot_vgdp.study.provenance import hardware_summary
 from lerobot_vgdp.study.report_markdown import (
+    condition_scale_table,
     reliance_over_training_table,
     reliance_table,
     table_v,
@@ -131,7 +132,8 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
     lines += ["**Where VGDP does not win** (another policy's success is at least VGDP's):", "",
               *losses,
               *unresolved_vgdp_leads(report), ""]
-    lines += [*reliance_table(report), *reliance_over_training_table(report), *training_table(report)]
+    lines += [*reliance_table(report), *condition_scale_table(report), *reliance_over_training_table(report),
+              *training_table(report)]
     if pending:
         lines += [f"**Study in progress**: {len(pending)} cells have no result yet ({', '.join(pending)}).", ""]
     lines += [f"![Success per policy]({output_dir}/plots/success.png)", "", *_eval_command(report_dir, report),

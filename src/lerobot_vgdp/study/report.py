@@ -186,8 +186,10 @@ def _run_summary(record: RunRecord) -> dict:
 def _reliance_summary(reliance: dict) -> dict:
     summary = {key: reliance.get(key) for key in RELIANCE_KEYS}
     start = reliance.get("at_episode_start") or {}
-    summary["at_episode_start"] = {key: start.get(key) for key in (*RELIANCE_KEYS, "demonstrated")} if start else None
+    summary["at_episode_start"] = ({key: start.get(key) for key in (*RELIANCE_KEYS, "demonstrated", "condition_scale")}
+                                   if start else None)
     summary["removal"] = reliance.get("removal")
+    summary["condition_scale"] = reliance.get("condition_scale")
     summary["opening_probe_r2"] = (reliance.get("opening_probe") or {}).get("r2")
     return summary
 

@@ -182,6 +182,30 @@ def reliance_table(report: dict) -> list[str]:
             *_table(header, rows)]
 
 
+def condition_scale_table(report: dict) -> list[str]:
+    """Size of the state and camera parts of the diffusion head's condition, where the reliance measured it."""
+    rows = []
+    for run in report.get("runs", []):
+        scale = (run.get("reliance") or {}).get("condition_scale")
+        if not scale:
+            continue
+        start = (run["reliance"].get("at_episode_start") or {}).get("condition_scale") or {}
+        rows.append([run["policy"], run["task"], f"L{run['level']}",
+                     *(_number(scale[part][key]) for part in ("state", "camera") for key in ("magnitude", "variation")),
+                     _number((start.get("camera") or {}).get("variation")), str(scale["camera"]["width"])])
+    if not rows:
+        return []
+    header = ["policy", "task", "level", "state magnitude", "state variation", "camera magnitude", "camera variation",
+              "camera variation (start)", "camera width"]
+    return ["### Condition scale", "",
+            "The size of the vector the diffusion head is conditioned on, split into its state part and its camera "
+            "part (the fused feature), on the same held-out frames: `magnitude` is the RMS over frames of the part's "
+            "norm, `variation` the same of its deviation from the mean over frames, the part that tells frames "
+            "apart and the only part the head can act on; `(start)` on the first frames, where the state part does "
+            "not vary. A camera variation small next to the state's would let the state outweigh the camera.", "",
+            *_table(header, rows)]
+
+
 def reliance_over_training_table(report: dict) -> list[str]:
     """The reliance of each training's intermediate checkpoints and its final one, step by step."""
     rows = []
@@ -226,7 +250,8 @@ def report_markdown(report: dict) -> str:
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += ["## Summary (Table I)", "", *summary_table(report), *per_task_and_level_tables(report),
-              *fig1_table(report), *reliance_table(report), *reliance_over_training_table(report),
+              *fig1_table(report), *reliance_table(report), *condition_scale_table(report),
+              *reliance_over_training_table(report),
               *training_table(report)]
     if report["missing"]:
         missing = ", ".join(f"{m['policy']}/{m['task']}/L{m['level']}/{m['split']}" for m in report["missing"])
