@@ -164,10 +164,12 @@ def test_smoke_study_killed_mid_training_resumes_from_its_checkpoint_and_results
     assert report["missing"] == [] and set(report["reliance"]) == {"vgdp/close_box/L0"}
     assert report["reliance"]["vgdp/close_box/L0"]["at_episode_start"]["demonstrated"] > 0  # box poses differ
     assert report["reliance"]["vgdp/close_box/L0"]["opening_probe_r2"] <= 1.0
+    scale = report["reliance"]["vgdp/close_box/L0"]["condition_scale"]
+    assert 0 < scale["camera"]["variation"] < scale["camera"]["magnitude"]  # frames differ, around a common part
     assert [run["paper_row"] for run in report["runs"]] == ["VGDP"]
     markdown = (output / "report.md").read_text()
     for heading in ("Table V", "Summary (Table I)", "Table II", "Table III", "Fig. 1", "Modality reliance", "Training",
-                    "Modality reliance over training"):
+                    "Modality reliance over training", "Condition scale"):
         assert heading in markdown
     plots = sorted(p.name for p in (output / "plots").glob("*.png"))
     assert plots == ["fig1_success_vs_gap.png", "reliance.png", "reliance_over_training.png", "success.png",
