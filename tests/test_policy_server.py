@@ -38,10 +38,13 @@ WIDTH, HEIGHT = 64, 48
 CAMERAS = f"{{front: {{type: mujoco_rgbd, width: {WIDTH}, height: {HEIGHT}}}}}"
 ACTIONS_PER_CHUNK = 4
 ACTIONS_TO_EXECUTE = 2 * ACTIONS_PER_CHUNK  # at least two chunks
-# The unnormalized action range (the checkpoint's min/max stats): home ± this, gripper fully open to closed.
-ACTION_SPAN_RAD = 0.3
-LOW = np.append(HOME_QPOS - ACTION_SPAN_RAD, 0.0).astype(np.float32)
-HIGH = np.append(HOME_QPOS + ACTION_SPAN_RAD, GRIPPER_MAX_WIDTH).astype(np.float32)
+# The checkpoint's min/max stats, gripper fully open to closed: the state around home, the actions all on one side of
+# it, so whatever the untrained policy samples, every joint is driven the same way (a range around home let its
+# random targets cancel out, and the arm's net motion had no direction to test).
+STATE_LOW = np.append(HOME_QPOS - 0.3, 0.0).astype(np.float32)
+STATE_HIGH = np.append(HOME_QPOS + 0.3, GRIPPER_MAX_WIDTH).astype(np.float32)
+LOW = np.append(HOME_QPOS + 0.1, 0.0).astype(np.float32)
+HIGH = np.append(HOME_QPOS + 0.4, GRIPPER_MAX_WIDTH).astype(np.float32)
 RGB, DEPTH = "observation.images.front", "observation.images.front_depth"
 
 
@@ -75,8 +78,8 @@ def _tiny_checkpoint(directory: Path) -> Path:
         "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
     }
     config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (8,))}
-    limits = {"min": torch.from_numpy(LOW), "max": torch.from_numpy(HIGH)}
-    stats = {"observation.state": limits, "action": limits,
+    stats = {"observation.state": {"min": torch.from_numpy(STATE_LOW), "max": torch.from_numpy(STATE_HIGH)},
+             "action": {"min": torch.from_numpy(LOW), "max": torch.from_numpy(HIGH)},
              RGB: {"mean": torch.full((3, 1, 1), 0.5), "std": torch.full((3, 1, 1), 0.25)}}
     torch.manual_seed(0)
     policy = VGDPPolicy(config)
@@ -202,17 +205,17 @@ def test_robot_client_drives_the_simulated_franka_through_vgdp_policy_server(tmp
     # VGDP chunks of actions_per_chunk actions, computed with a valid cloud (else VGDP warns it acts without it).
     assert server_log.count(f"action shape: torch.Size([1, {ACTIONS_PER_CHUNK}, 8])") >= 2, server_log[-4000:]
     assert "is missing or invalid" not in server_log, server_log[-4000:]
-    assert "Client stopped" in client_out.read_text(), client_out.read_text()[-4000:]
+    client_log = client_out.read_text()
+    assert "Client stopped" in client_log, f"client exit code {client.returncode}:\n{client_log[-4000:]}"
 
     requested = np.array([record["requested"] for record in records])
     measured = np.array([record["measured"] for record in records])
     sent = np.array([record["sent"] for record in records])
     # The postprocessor unnormalized the chunks into the checkpoint's action range.
     assert np.all((requested >= LOW - 1e-4) & (requested <= HIGH + 1e-4)) and np.ptp(requested[:, 0]) > 0
-    # The arm executed them: it left home, moving towards each commanded target.
-    assert np.abs(measured[-1, :7] - HOME_QPOS).max() > 0.005, measured
-    towards = np.einsum("ij,ij->i", sent[:-1, :7] - measured[:-1, :7], measured[1:, :7] - measured[:-1, :7])
-    assert towards.sum() > 0, towards
+    # The arm executed them: it left home towards the side every target lies on.
+    moved = measured[-1, :7] - HOME_QPOS
+    assert np.abs(moved).max() > 0.005 and moved @ (sent[:, :7].mean(axis=0) - HOME_QPOS) > 0, measured
 
     latency = _server_latencies_ms(tmp_path / "server")
     assert latency["one_way"] and latency["inference"] and latency["total"], latency
