@@ -51,7 +51,7 @@ RGB, DEPTH = "observation.images.front", "observation.images.front_depth"
 def _environment() -> dict[str, str]:
     # One thread per process: the test box runs other jobs, and each process here needs only one.
     return os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1",
-                         "PYTHONUNBUFFERED": "1"}
+                         "PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
 
 
 def _sim_camera_params() -> tuple[dict[str, float], list[list[float]]]:
@@ -145,8 +145,12 @@ def _stop(process: subprocess.Popen, timeout_s: float = 20) -> None:
         try:
             process.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+            process.send_signal(signal.SIGABRT)  # PYTHONFAULTHANDLER: every thread's stack into its output
+            try:
+                process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
 
 
 def test_integer_depth_passes_lerobots_conversion_unchanged():
@@ -194,7 +198,9 @@ def test_robot_client_drives_the_simulated_franka_through_vgdp_policy_server(tmp
                          f"--pretrained_name_or_path={checkpoint}", "--policy_device=cpu",
                          f"--actions_per_chunk={ACTIONS_PER_CHUNK}", f"--fps={FPS}"], tmp_path / "client", client_out)
         records = _wait_for_actions(command_log, client, client_out, ACTIONS_TO_EXECUTE, timeout_s=120)
-        _stop(client)
+        # Under make test-slow's two workers the client twice outlived 20 s after Ctrl-C (never when run alone);
+        # a longer wait tells a slow shutdown from a hung one, whose stacks the SIGABRT then prints.
+        _stop(client, timeout_s=60)
     finally:
         for process in (client, server):
             if process is not None:
