@@ -136,21 +136,33 @@ def _server_latencies_ms(server_dir: Path) -> dict[str, list[float]]:
 def _start(command: list[str], cwd: Path, output: Path) -> subprocess.Popen:
     cwd.mkdir(parents=True, exist_ok=True)  # LeRobot writes its logs/ folder into the working directory
     with open(output, "wb") as sink:
-        return subprocess.Popen(command, cwd=cwd, stdout=sink, stderr=subprocess.STDOUT, env=_environment())
+        return subprocess.Popen(command, cwd=cwd, stdout=sink, stderr=subprocess.STDOUT, env=_environment(),
+                                preexec_fn=_ctrl_c_as_in_a_shell)
+
+
+def _ctrl_c_as_in_a_shell() -> None:
+    # An ignored or blocked SIGINT survives exec, and Python then installs no KeyboardInterrupt handler: under
+    # make test-slow's xdist workers the client ran on for a minute after Ctrl-C in 3 of 4 runs (never alone).
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _stop(process: subprocess.Popen, timeout_s: float = 20) -> None:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)  # what a user's Ctrl-C does; both scripts clean up on it
-        try:
-            process.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            process.send_signal(signal.SIGABRT)  # PYTHONFAULTHANDLER: every thread's stack into its output
-            try:
-                process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+    """Ctrl-C, as a user stops it; a process still running after ``timeout_s`` prints every thread's stack
+    (PYTHONFAULTHANDLER + SIGABRT) into its output for the failure message, then is killed."""
+    if process.poll() is not None:
+        return
+    process.send_signal(signal.SIGINT)
+    try:
+        process.wait(timeout=timeout_s)
+        return
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGABRT)
+    try:
+        process.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
 
 
 def test_integer_depth_passes_lerobots_conversion_unchanged():
@@ -198,9 +210,7 @@ def test_robot_client_drives_the_simulated_franka_through_vgdp_policy_server(tmp
                          f"--pretrained_name_or_path={checkpoint}", "--policy_device=cpu",
                          f"--actions_per_chunk={ACTIONS_PER_CHUNK}", f"--fps={FPS}"], tmp_path / "client", client_out)
         records = _wait_for_actions(command_log, client, client_out, ACTIONS_TO_EXECUTE, timeout_s=120)
-        # Under make test-slow's two workers the client twice outlived 20 s after Ctrl-C (never when run alone);
-        # a longer wait tells a slow shutdown from a hung one, whose stacks the SIGABRT then prints.
-        _stop(client, timeout_s=60)
+        _stop(client)
     finally:
         for process in (client, server):
             if process is not None:
