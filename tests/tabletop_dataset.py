@@ -23,15 +23,16 @@ def tabletop_camera(size: int) -> tuple[CameraIntrinsics, np.ndarray]:
     return CameraIntrinsics.from_fovy(55.0, size, size), look_at_extrinsics([0.7, 0.0, 0.6], [0.0, 0.0, 0.0])
 
 
-def tabletop_features(size: int, with_camera_params: bool = True) -> dict:
+def tabletop_features(size: int, with_camera_params: bool = True, video: bool = False) -> dict:
     depth_info = {"is_depth_map": True}
     if with_camera_params:
         depth_info |= camera_feature_info(*tabletop_camera(size))
         depth_info["workspace_bounds"] = WORKSPACE
     names = [f"joint_{i}.pos" for i in range(1, 8)] + ["gripper.pos"]
+    kind = "video" if video else "image"
     return {
-        RGB_KEY: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
-        DEPTH_KEY: {"dtype": "image", "shape": (size, size, 1), "names": ["height", "width", "channels"],
+        RGB_KEY: {"dtype": kind, "shape": (size, size, 3), "names": ["height", "width", "channels"]},
+        DEPTH_KEY: {"dtype": kind, "shape": (size, size, 1), "names": ["height", "width", "channels"],
                     "info": depth_info},
         "observation.state": {"dtype": "float32", "shape": (8,), "names": names},
         "action": {"dtype": "float32", "shape": (8,), "names": names},
@@ -41,13 +42,16 @@ def tabletop_features(size: int, with_camera_params: bool = True) -> dict:
 def write_tabletop_dataset(
     root: Path, episodes: int = 2, frames: int = 20, size: int = 48, with_camera_params: bool = True, seed: int = 0,
     repo_id: str = "local/vgdp_tabletop", scenes: tuple[tuple[float, float], ...] | None = None,
+    video: bool = False,
 ) -> LeRobotDataset:
     """``scenes``: fixed (x, y) box positions the frames cycle through (frame t shows ``scenes[t % len]``, alone),
-    so that many frames share one depth map; by default the red box moves with the state next to a fixed one."""
+    so that many frames share one depth map; by default the red box moves with the state next to a fixed one.
+    ``video``: RGB and depth as LeRobot videos (AV1 and 12-bit HEVC) instead of images in the parquet files."""
     rng = np.random.default_rng(seed)
     intrinsics, extrinsics = tabletop_camera(size)
     dataset = LeRobotDataset.create(
-        repo_id=repo_id, fps=10, features=tabletop_features(size, with_camera_params), root=root, use_videos=False,
+        repo_id=repo_id, fps=10, features=tabletop_features(size, with_camera_params, video), root=root,
+        use_videos=video,
     )
     for _ in range(episodes):
         start, goal = rng.uniform(-0.2, 0.2, 2), rng.uniform(-0.2, 0.2, 2)

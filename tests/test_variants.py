@@ -30,7 +30,7 @@ class CentroidEncoder(ObservationEncoder):
     def describe(cls, config) -> str:
         return "a point-cloud centroid baseline (test)"
 
-    def encode_modalities(self, batch):
+    def encode_modalities(self, batch, absent):
         points = batch[POINTCLOUD_KEY]
         return {"geometry": self.centroid_mlp(torch.cat([points.mean(dim=-2), points.std(dim=-2)], dim=-1))}
 
@@ -90,3 +90,37 @@ def test_each_variant_gets_only_the_depth_steps_it_reads(tmp_path, overrides, st
     preprocessor.save_pretrained(tmp_path, config_filename="policy_preprocessor.json")
     saved = json.loads((tmp_path / "policy_preprocessor.json").read_text())["steps"]
     assert [s["registry_name"] for s in saved if s.get("registry_name", "").startswith("vgdp_")] == steps
+
+
+def test_samples_whose_branch_is_dropped_skip_its_encoder_and_change_no_loss_or_gradient(monkeypatch):
+    """The fusion replaces a dropped branch's feature by its absent embedding, so its encoder is run only on the
+    other samples; loss and every gradient equal those of encoding the whole batch."""
+    policy = VGDPPolicy(small_config(num_inference_steps=2, modality_dropout_p=0.4))
+    batch = training_batch(policy.config, batch_size=12)
+    encoded_rows = {}
+    for module in (policy.model.observation_encoder.image_encoder, policy.model.observation_encoder.point_encoder):
+        module.register_forward_hook(lambda m, inputs, output: encoded_rows.setdefault(type(m).__name__, []).append(
+            inputs[0].shape[0]))
+
+    def loss_and_gradients():
+        policy.training_randomness.forwards.zero_()  # the same dropout draws each time
+        policy.zero_grad()
+        policy.train()
+        loss, stats = policy.forward(dict(batch))
+        loss.backward()
+        gradients = {n: p.grad.clone() for n, p in policy.model.named_parameters() if p.grad is not None}
+        return loss.detach(), stats, gradients
+
+    loss, stats, gradients = loss_and_gradients()
+    assert 0 < stats["rgb_dropped"] < 1 and 0 < stats["geometry_dropped"] < 1, "the draw must drop some samples"
+    frames = 12 * policy.config.n_obs_steps
+    assert encoded_rows["ResNetImageEncoder"][-1] == round(frames * (1 - stats["rgb_dropped"]))
+    assert encoded_rows["DP3PointEncoder"][-1] == round(frames * (1 - stats["geometry_dropped"]))
+    encode_all = ObservationEncoder.encode_present
+    monkeypatch.setattr(ObservationEncoder, "encode_present", staticmethod(lambda e, x, a: encode_all(e, x, None)))
+    reference_loss, _, reference = loss_and_gradients()
+    assert encoded_rows["ResNetImageEncoder"][-1] == frames
+    torch.testing.assert_close(loss, reference_loss, rtol=1e-6, atol=1e-7)
+    assert gradients.keys() == reference.keys()
+    for name, gradient in reference.items():
+        torch.testing.assert_close(gradients[name], gradient, rtol=1e-5, atol=1e-6, msg=name)

@@ -8,11 +8,15 @@ Importing this package registers everything LeRobot's stock commands look up by 
 - the simulated Franka RGB-D env ``vgdp_franka`` (``lerobot-eval --env.type=vgdp_franka``),
 - the Franka robot and the GELLO teleoperator (``lerobot-record/-replay/-teleoperate/-rollout``).
 
+It also puts the fast dataset reader (``lerobot_vgdp.datasets``: decoded-frame cache, in-memory columns) behind
+LeRobot's, which returns the same samples; ``VGDP_FAST_READER=0`` turns it off.
+
 LeRobot imports the distribution's module ``lerobot_policy_vgdp`` by itself (its name starts with
 ``lerobot_policy_``), which imports this package. Heavy or hardware-only dependencies (MuJoCo rendering,
 pyrealsense2, franky) are imported lazily by the modules that need them.
 """
 
+from lerobot_vgdp import datasets as _fast_reader
 from lerobot_vgdp.cameras import configs as _camera_configs  # noqa: F401  (mujoco_rgbd, realsense_rgbd)
 from lerobot_vgdp.envs import configs as _env_configs  # noqa: F401  (vgdp_franka + its env processor step)
 from lerobot_vgdp.geometry import depth as _depth_step  # noqa: F401  (vgdp_depth_to_metres)
@@ -21,5 +25,7 @@ from lerobot_vgdp.policy import input_check as _input_check  # noqa: F401  (vgdp
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.robots.franka import config_franka as _robot_config  # noqa: F401  (franka)
 from lerobot_vgdp.teleoperators.gello import config_gello as _teleop_config  # noqa: F401  (gello)
+
+_fast_reader.install()
 
 __all__ = ["VGDPConfig"]

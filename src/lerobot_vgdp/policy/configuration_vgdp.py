@@ -1,10 +1,11 @@
 """Configuration of the Visual-Geometry Diffusion Policy (policy type ``vgdp``)."""
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
+import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
-from lerobot.optim.optimizers import AdamConfig
+from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 
 from lerobot_vgdp.geometry.camera import (
@@ -23,6 +24,25 @@ POINTCLOUD_VALID_KEY = "observation.pointcloud_is_valid"
 
 SCHEDULERS = ("DDPM", "DDIM")
 PREDICTION_TYPES = ("epsilon", "sample")
+
+
+@OptimizerConfig.register_subclass("vgdp_adam")
+@dataclass
+class VGDPAdamConfig(AdamConfig):
+    """LeRobot's Adam, by default with torch's fused implementation (``--optimizer.fused``).
+
+    The fused step updates every parameter in one kernel instead of a dozen per tensor: 0.11 s → 0.02 s a step for
+    the cpu preset's 246 tensors on 2 cores. The update is the same Adam; its float32 rounding order differs, so a
+    fixed-seed run drifts from a ``fused=false`` one by rounding (``benchmarks/train_step.py`` prints both curves).
+    Checkpoints of either resume with either.
+    """
+
+    fused: bool = True
+
+    def build(self, params) -> torch.optim.Optimizer:
+        kwargs = asdict(self)
+        kwargs.pop("grad_clip_norm")
+        return torch.optim.Adam(params, **kwargs)
 
 
 @PreTrainedConfig.register_subclass("vgdp")
@@ -310,8 +330,8 @@ class VGDPConfig(PreTrainedConfig):
     def reward_delta_indices(self) -> None:
         return None
 
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(
+    def get_optimizer_preset(self) -> VGDPAdamConfig:
+        return VGDPAdamConfig(
             lr=self.optimizer_lr,
             betas=self.optimizer_betas,
             eps=self.optimizer_eps,

@@ -154,11 +154,14 @@ class VGDPPolicy(PreTrainedPolicy):
         if self.ema_model is None:
             return
         decay = min(self.config.ema_max_decay, 1.0 - (1.0 + self.ema_updates.item()) ** -self.config.ema_power)
-        for ema_param, param in zip(self.ema_model.parameters(), self.model.parameters(), strict=True):
-            ema_param.lerp_(param.detach(), 1.0 - decay)
+        ema_params, params = list(self.ema_model.parameters()), list(self.model.parameters())
+        if len(ema_params) != len(params):
+            raise RuntimeError(f"EMA model has {len(ema_params)} parameters, the model {len(params)}.")
+        torch._foreach_lerp_(ema_params, [p.detach() for p in params], 1.0 - decay)  # one kernel, same lerp
         # Buffers (BatchNorm statistics when pretrained weights keep BatchNorm) are state, not weights: copied.
-        for ema_buffer, buffer in zip(self.ema_model.buffers(), self.model.buffers(), strict=True):
-            ema_buffer.copy_(buffer)
+        ema_buffers, buffers = list(self.ema_model.buffers()), list(self.model.buffers())
+        if ema_buffers:
+            torch._foreach_copy_(ema_buffers, buffers)
         self.ema_updates += 1
 
     def _check_training_batch(self, batch: dict[str, Tensor]) -> None:

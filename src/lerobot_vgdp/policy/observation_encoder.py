@@ -98,15 +98,23 @@ class ObservationEncoder(nn.Module, ABC):
                 state_dropped: Tensor | None = None) -> Tensor:
         """batch holds (B, T, ...) windows; *_absent (B,) bool mark branches dropped or missing, state_dropped
         (B,) bool the samples whose state feature is the absent one (state dropout) → (B, T·D)."""
-        return self.fuse(self.encode_branches(batch, state_dropped), rgb_absent, geometry_absent)
+        absent = {"rgb": rgb_absent, "geometry": geometry_absent}
+        return self.fuse(self.encode_branches(batch, state_dropped, absent), rgb_absent, geometry_absent)
 
-    def encode_branches(self, batch: dict[str, Tensor], state_dropped: Tensor | None = None) -> dict[str, Tensor]:
-        """Per-branch inputs of :meth:`fuse`, (B, T, ...) each: "state" and the variant's own branches."""
-        return {"state": self.state_encoder(batch[OBS_STATE], state_dropped), **self.encode_modalities(batch)}
+    def encode_branches(self, batch: dict[str, Tensor], state_dropped: Tensor | None = None,
+                        absent: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
+        """Per-branch inputs of :meth:`fuse`, (B, T, ...) each: "state" and the variant's own branches.
+
+        ``absent`` maps a branch to its (B,) dropped-or-missing samples; a variant whose fusion replaces those by
+        its absent embedding skips their encoder (see :meth:`encode_present`).
+        """
+        return {"state": self.state_encoder(batch[OBS_STATE], state_dropped),
+                **self.encode_modalities(batch, absent or {})}
 
     @abstractmethod
-    def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        """The variant's own branches of a (B, T, ...) window, by name ("rgb", "geometry")."""
+    def encode_modalities(self, batch: dict[str, Tensor], absent: dict[str, Tensor]) -> dict[str, Tensor]:
+        """The variant's own branches of a (B, T, ...) window, by name ("rgb", "geometry"); ``absent`` as in
+        :meth:`encode_branches` (a variant that acts on absent samples' features ignores it)."""
 
     def fuse(self, branches: dict[str, Tensor], rgb_absent: Tensor, geometry_absent: Tensor) -> Tensor:
         """Branches of :meth:`encode_branches` → the flattened condition (B, T·feature_dim)."""
@@ -137,10 +145,25 @@ class ObservationEncoder(nn.Module, ABC):
         return DP3PointEncoder(cloud_channels(config.use_pointcloud_color), config.pointnet_dims,
                                config.pointcloud_feature_dim)
 
-    def encode_images(self, images: Tensor) -> Tensor:
-        b, t = images.shape[:2]
-        return self.image_encoder(images.flatten(0, 1)).unflatten(0, (b, t))
+    def encode_images(self, images: Tensor, absent: Tensor | None = None) -> Tensor:
+        return self.encode_present(self.image_encoder, images, absent)
 
-    def encode_points(self, points: Tensor) -> Tensor:
-        b, t = points.shape[:2]
-        return self.point_encoder(points.flatten(0, 1)).unflatten(0, (b, t))
+    def encode_points(self, points: Tensor, absent: Tensor | None = None) -> Tensor:
+        return self.encode_present(self.point_encoder, points, absent)
+
+    @staticmethod
+    def encode_present(encoder: nn.Module, inputs: Tensor, absent: Tensor | None) -> Tensor:
+        """``encoder`` over the (B, T, ...) window's frames, run only on the samples not ``absent`` (B,) bool.
+
+        The rows of absent samples hold zeros: the fusion replaces their feature by its absent embedding, so they
+        change neither the loss nor any gradient, and the encoder's cost falls with the modality-dropout rate (every
+        encoder here treats samples independently: GroupNorm, LayerNorm, per-cloud max-pool).
+        """
+        b, t = inputs.shape[:2]
+        if absent is None or not bool(absent.any()):
+            return encoder(inputs.flatten(0, 1)).unflatten(0, (b, t))
+        present = ~absent
+        features = inputs.new_zeros(b, t, encoder.feature_dim)
+        if bool(present.any()):
+            features[present] = encoder(inputs[present].flatten(0, 1)).unflatten(0, (-1, t)).to(features.dtype)
+        return features

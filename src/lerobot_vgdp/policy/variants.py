@@ -54,9 +54,9 @@ class FusedEncoder(ObservationEncoder):
         return (f"VGDP (RGB + point cloud, fusion={config.fusion}, modality dropout {_dropout_text(config)}, "
                 f"residual {'on' if config.fusion_residual else 'off'})")
 
-    def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        return {"rgb": self.encode_images(batch[self.config.rgb_key]),
-                "geometry": self.encode_points(batch[POINTCLOUD_KEY])}
+    def encode_modalities(self, batch: dict[str, Tensor], absent: dict[str, Tensor]) -> dict[str, Tensor]:
+        return {"rgb": self.encode_images(batch[self.config.rgb_key], absent.get("rgb")),
+                "geometry": self.encode_points(batch[POINTCLOUD_KEY], absent.get("geometry"))}
 
     def fuse_modalities(self, branches, rgb_absent, geometry_absent) -> Tensor:
         return self.fusion(branches["rgb"], branches["geometry"], rgb_absent, geometry_absent)
@@ -96,8 +96,9 @@ class EarlyFusedEncoder(ObservationEncoder):
     def describe(cls, config) -> str:
         return f"VGDP with early fusion (RGB feature tiled onto the points, modality dropout {_dropout_text(config)})"
 
-    def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        return {"rgb": self.encode_images(batch[self.config.rgb_key]), "geometry": batch[POINTCLOUD_KEY]}
+    def encode_modalities(self, batch: dict[str, Tensor], absent: dict[str, Tensor]) -> dict[str, Tensor]:
+        return {"rgb": self.encode_images(batch[self.config.rgb_key], absent.get("rgb")),
+                "geometry": batch[POINTCLOUD_KEY]}
 
     def fuse_modalities(self, branches, rgb_absent, geometry_absent) -> Tensor:
         return self.fusion(branches["rgb"], branches["geometry"], rgb_absent)
@@ -144,7 +145,7 @@ class RGBEncoder(_SingleStreamEncoder):
     def describe(cls, config) -> str:
         return "the RGB-only Diffusion Policy baseline (DP)"
 
-    def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+    def encode_modalities(self, batch: dict[str, Tensor], absent: dict[str, Tensor]) -> dict[str, Tensor]:
         return {"rgb": self.encode_images(batch[self.config.rgb_key])}
 
     def missing_input_message(self) -> str:
@@ -162,7 +163,7 @@ class RGBDEncoder(RGBEncoder):
     def describe(cls, config) -> str:
         return "the RGB-D (4-channel ResNet-18) baseline"
 
-    def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+    def encode_modalities(self, batch: dict[str, Tensor], absent: dict[str, Tensor]) -> dict[str, Tensor]:
         depth = batch[self.config.resolved_depth_key] / self.config.max_depth_m
         images = torch.cat([batch[self.config.rgb_key], depth.clamp(0.0, 1.0)], dim=2)
         return {"rgb": self.encode_images(images)}
@@ -185,7 +186,7 @@ class PointCloudEncoder(_SingleStreamEncoder):
     def describe(cls, config) -> str:
         return "the point-cloud-only baseline (DP3)"
 
-    def encode_modalities(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+    def encode_modalities(self, batch: dict[str, Tensor], absent: dict[str, Tensor]) -> dict[str, Tensor]:
         return {"geometry": self.encode_points(batch[POINTCLOUD_KEY])}
 
     def missing_input_message(self) -> str:
