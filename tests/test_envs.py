@@ -180,7 +180,7 @@ def test_workspace_box_keeps_objects_and_cuts_table_top_floor_wall_and_base(task
     low, high = np.array(WORKSPACE_BOUNDS)
     env = FrankaRGBDEnv(task=task, level=2, split="ood", image_size=16, render_images=False)
     model, data = env.model, env.data
-    items = {name: [g for g in range(model.ngeom) if model.geom(g).name.startswith(name)] for name in env.colored}
+    items = {name: [g for g in range(model.ngeom) if model.geom(g).name.startswith(name)] for name in env.task.colored}
     assert items and all(items.values())
     for seed in range(3):
         observation, _ = env.reset(seed=seed)

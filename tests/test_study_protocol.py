@@ -112,8 +112,9 @@ def test_training_attempts_take_wall_time_from_the_log_even_for_a_killed_attempt
 
 
 def study_command(study: Path, output: Path, work: Path) -> list[str]:
+    # --allow-dirty: these tests run from working trees with uncommitted changes (CI's clean clone has none)
     return [str(Path(sys.executable).parent / "vgdp-study"), f"--preset={study}", f"--output-dir={output}",
-            f"--work-dir={work}", "--threads=1"]
+            f"--work-dir={work}", "--threads=1", "--allow-dirty"]
 
 
 def mtimes(folder: Path) -> dict[str, int]:
@@ -270,7 +271,7 @@ def test_a_second_study_on_a_busy_work_dir_is_refused_while_the_first_or_its_sub
         assert holder.stdout.readline().strip() == "holding"
         with pytest.raises(SystemExit, match=rf"work is in use by another vgdp-study \(pid {holder.pid}, since"):
             main(["--preset", str(write_study(tmp_path)), f"--output-dir={tmp_path / 'results'}",
-                  f"--work-dir={work}", "--threads=1"])
+                  f"--work-dir={work}", "--threads=1", "--allow-dirty"])
         assert not (tmp_path / "results").exists()  # refused before writing anything
         wait_for(work / "child_started", holder, 60)
         os.kill(holder.pid, signal.SIGKILL)  # the study dies; the subprocess it started runs on
@@ -289,3 +290,14 @@ def test_a_second_study_on_a_busy_work_dir_is_refused_while_the_first_or_its_sub
         except StudyInUseError:
             assert time.monotonic() < deadline, "the lock outlived every process that held it"
             time.sleep(0.2)
+
+
+def test_a_preset_run_from_a_checkout_with_uncommitted_changes_is_refused(tmp_path, monkeypatch, capsys):
+    from lerobot_vgdp.cli import study
+
+    monkeypatch.setattr(study, "project_commit", lambda: "0123abc+dirty")
+    with pytest.raises(SystemExit):
+        study.main(["--preset", str(write_study(tmp_path)), f"--output-dir={tmp_path / 'results'}",
+                    f"--work-dir={tmp_path / 'work'}"])
+    assert "uncommitted changes (0123abc+dirty)" in capsys.readouterr().err
+    assert not (tmp_path / "results").exists() and not (tmp_path / "work").exists()

@@ -62,6 +62,7 @@ def measure(args: argparse.Namespace) -> dict:
         measure_reliance,
         opening_probe_r2,
     )
+    from lerobot_vgdp.study.provenance import hardware, project_commit
 
     checkpoint = load_checkpoint(args.checkpoint)
     dataset = open_dataset(checkpoint, args.dataset_root, args.repo_id)
@@ -79,6 +80,8 @@ def measure(args: argparse.Namespace) -> dict:
         "dataset": str(args.dataset_root),
         "seed": args.seed,
         "policy": {"encoder": config.encoder, "fusion": config.fusion, "modality_dropout": config.modality_dropout},
+        "hardware": hardware(threads=torch.get_num_threads()),
+        "commit": project_commit(),
     }
     if args.probe_dataset_root is not None:
         probe_set = open_dataset(checkpoint, args.probe_dataset_root, args.probe_repo_id)

@@ -32,6 +32,7 @@ from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
 from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
+from lerobot_vgdp.study.provenance import project_commit
 from lerobot_vgdp.study.readme import readme_section, update_readme
 from lerobot_vgdp.study.report import (
     EVAL_INFO,
@@ -82,6 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report-only", action="store_true", help="only (re)write the report of --output-dir")
     parser.add_argument("--readme", type=Path, default=None,
                         help="also regenerate the results section of this README (between its vgdp-study markers)")
+    parser.add_argument("--allow-dirty", action="store_true",
+                        help="with --preset: run from a checkout with uncommitted changes (recorded as <commit>+dirty)")
     return parser
 
 
@@ -149,6 +152,10 @@ def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         preset = load_preset(args.preset)
     except PresetError as error:
         parser.error(str(error))
+    commit = project_commit()
+    if commit.endswith("+dirty") and not args.allow_dirty:
+        parser.error(f"the checkout has uncommitted changes ({commit}): a preset's results must come from a commit "
+                     "that others can check out. Commit first (or pass --allow-dirty to record them as dirty).")
     output_dir = args.output_dir or Path("results") / preset.name
     work_dir = args.work_dir or Path("outputs") / "study" / preset.name
     protocol = Protocol(preset, output_dir, work_dir, args.threads)

@@ -27,7 +27,8 @@ DEPTH_ENV_KEY = f"{CAMERA}_depth"
 DEPTH_KEY = f"{OBS_IMAGES}.{DEPTH_ENV_KEY}"
 EXTRINSICS_ENV_KEY = f"{CAMERA}_extrinsics"
 # Task names, kept here (not imported from tasks.py, which needs MuJoCo) so that bad CLI input fails early.
-TASK_NAMES = ("close_box", "stack_cube", "insert_peg", "pick_place_butter", "pick_place_tomato", "pick_place_soup")
+TASK_NAMES = ("close_box", "stack_cube", "insert_peg", "pick_place_butter", "pick_place_tomato", "pick_place_soup",
+              "press_red_button")
 # The paper's randomization levels (L0 fixed, L1 appearance and table pose, L2 also the camera) and scene splits.
 LEVELS = (0, 1, 2)
 SPLITS = ("iid", "ood")

@@ -38,6 +38,7 @@ from lerobot_vgdp.sim.scene import (
     FOVY_DEG,
     NOMINAL_CAMERA,
     TABLE_BODY,
+    add_button,
     add_container,
     add_free_object,
     build_arena,
@@ -53,6 +54,8 @@ def build_task_model(task: TaskDefinition) -> mujoco.MjModel:
     spec = build_arena(TEXTURES, NOMINAL_CAMERA, FOVY_DEG)
     for container in task.containers:
         add_container(spec, container)
+    for button in task.buttons:
+        add_button(spec, button)
     for obj in task.objects:
         add_free_object(spec, obj)
     model = spec.compile()
@@ -111,7 +114,6 @@ class FrankaRGBDEnv(gym.Env):
         self.camera = MujocoRgbdRenderer(self.model, image_size, image_size)
         self.video_size = video_size
         self._video_camera: MujocoRgbdRenderer | None = None
-        self.colored = tuple(item.name for item in (*self.task.objects, *self.task.containers))
         self._define_spaces()
         self._rgb = np.zeros((image_size, image_size, 3), dtype=np.uint8)
         self._blank_rgb = np.zeros_like(self._rgb)
@@ -136,7 +138,8 @@ class FrankaRGBDEnv(gym.Env):
         franka_model.set_joint_positions(
             self.model, self.data, self.indices, np.append(franka_model.HOME_QPOS, franka_model.GRIPPER_MAX_WIDTH)
         )
-        self.variation = sample_variation(self.level, self.split, self.colored, self.np_random)
+        self.variation = sample_variation(self.level, self.split, self.task.colored, self.np_random,
+                                          self.task.fixed_hues, self.task.hue_margin)
         apply_variation(self.model, self.data, self.variation)
         self._place_items()
         mujoco.mj_step(self.model, self.data, nstep=SETTLE_STEPS)
@@ -201,8 +204,9 @@ class FrankaRGBDEnv(gym.Env):
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         self.steps += 1
         success = self.task.success(self.model, self.data)
-        truncated = self.steps >= self.max_episode_steps
-        return self._observation(), float(success), success, truncated and not success, {"is_success": success}
+        failed = not success and self.task.failure is not None and self.task.failure(self.model, self.data)
+        truncated = self.steps >= self.max_episode_steps and not (success or failed)
+        return self._observation(), float(success), success or failed, truncated, {"is_success": success}
 
     def render(self) -> np.ndarray:
         """The front camera's RGB frame, at ``video_size`` when given."""

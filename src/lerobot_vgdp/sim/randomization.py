@@ -100,8 +100,31 @@ def _choice(rng: np.random.Generator, pool: tuple):
     return pool[rng.integers(len(pool))]
 
 
-def sample_variation(level: int, split: str, colored: tuple[str, ...], rng: np.random.Generator) -> SceneVariation:
-    """Draw one episode's scene; ``colored`` are the object/fixture names whose colour is randomized."""
+def hue_distance(a: float, b: float) -> float:
+    """Distance of two hues on the colour circle (0..0.5)."""
+    return abs((a - b + 0.5) % 1.0 - 0.5)
+
+
+def _object_hues(split: str, colored: tuple[str, ...], fixed_hues: dict[str, float], margin: float,
+                 rng: np.random.Generator) -> dict[str, float]:
+    """A hue per item: its fixed one, or one of the split's pool at least ``margin`` from every fixed hue (items
+    kept apart from a fixed hue also differ from one another). Without fixed hues, one independent draw per item
+    (the draws every task's scenes were made with)."""
+    if not fixed_hues:
+        return {name: float(_choice(rng, HUE_POOLS[split])) for name in colored}
+    allowed = [h for h in HUE_POOLS[split] if all(hue_distance(h, f) >= margin for f in fixed_hues.values())]
+    free = [name for name in colored if name not in fixed_hues]
+    if len(allowed) < len(free):
+        raise ValueError(f"Only {len(allowed)} {split} hues lie {margin} from {fixed_hues}; {len(free)} needed.")
+    drawn = rng.choice(allowed, size=len(free), replace=False)
+    return {**{name: fixed_hues[name] for name in colored if name in fixed_hues},
+            **dict(zip(free, (float(h) for h in drawn), strict=True))}
+
+
+def sample_variation(level: int, split: str, colored: tuple[str, ...], rng: np.random.Generator,
+                     fixed_hues: dict[str, float] | None = None, hue_margin: float = 0.0) -> SceneVariation:
+    """Draw one episode's scene; ``colored`` are the object/fixture names whose colour is randomized, except those
+    of ``fixed_hues``, which keep that hue (others keep ``hue_margin`` away from it)."""
     check_level_and_split(level, split)
     if level == 0:
         return SceneVariation(
@@ -120,7 +143,7 @@ def sample_variation(level: int, split: str, colored: tuple[str, ...], rng: np.r
     return SceneVariation(
         textures=dict(zip(SURFACES, (int(t) for t in textures), strict=True)),
         tints={surface: (*rng.uniform(0.7, 1.0, size=3), 1.0) for surface in SURFACES},
-        object_hues={name: float(_choice(rng, HUE_POOLS[split])) for name in colored},
+        object_hues=_object_hues(split, colored, fixed_hues or {}, hue_margin, rng),
         light_azimuth_deg=float(_choice(rng, LIGHT_AZIMUTH_POOLS[split])),
         light_intensity=float(rng.uniform(0.4, 0.8)),
         table_pose=tuple(float(v) for v in _choice(rng, TABLE_POSE_POOLS[split])),
@@ -129,8 +152,11 @@ def sample_variation(level: int, split: str, colored: tuple[str, ...], rng: np.r
 
 
 def _geoms_of(model: mujoco.MjModel, name: str) -> list[int]:
-    """Geoms of body ``name`` and of its sub-bodies (a box's hinged lid is ``<name>_lid``)."""
-    bodies = {b for b in range(model.nbody) if model.body(b).name in (name, f"{name}_lid")}
+    """Geoms of body ``name`` and of all bodies below it (a box's hinged lid, a button's cap)."""
+    bodies = {model.body(name).id}
+    for body in range(model.nbody):  # parents come before their children
+        if model.body_parentid[body] in bodies:
+            bodies.add(body)
     return [g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies]
 
 

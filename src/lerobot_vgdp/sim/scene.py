@@ -234,3 +234,57 @@ def add_container(spec: mujoco.MjSpec, container: ContainerSpec) -> None:
     lid.inertia = [0.05 * oy**2 / 3, 0.05 * (2 * ox) ** 2 / 3, 0.05 * (2 * ox) ** 2 / 3]
     lid.ipos = [-ox, 0, t / 2]
     lid.explicitinertial = True
+
+
+@dataclass(frozen=True)
+class ButtonSpec:
+    """A push button fixed to the table: a round housing and a cap on a sprung vertical slide.
+
+    Every part has the button's colour, so buttons of one spec differ in nothing but colour.
+
+    Args:
+        name: Body name of the housing; the cap is ``<name>_cap`` on the slide joint ``<name>_press``.
+        radius: Radius of the housing (the cap is 5 mm narrower).
+        housing_height: Height of the housing above the table (m).
+        cap_height: Height of the cap above the housing at rest (m).
+        travel: How far the cap can be pushed down (m).
+        stiffness: Spring stiffness of the slide (N/m): the force to hold it pressed by ``travel``.
+        rgba: Default colour (level 0).
+    """
+
+    name: str
+    radius: float
+    housing_height: float
+    cap_height: float
+    travel: float
+    stiffness: float
+    rgba: tuple[float, float, float, float]
+
+    @property
+    def press_joint(self) -> str:
+        return f"{self.name}_press"
+
+    @property
+    def cap(self) -> str:
+        return f"{self.name}_cap"
+
+    @property
+    def top_height(self) -> float:
+        """Height of the cap's top above the table at rest."""
+        return self.housing_height + self.cap_height
+
+
+def add_button(spec: mujoco.MjSpec, button: ButtonSpec) -> None:
+    body = spec.body(TABLE_BODY).add_body(name=button.name)
+    body.add_geom(name=f"{button.name}_housing", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  size=[button.radius, button.housing_height / 2, 0], pos=[0, 0, button.housing_height / 2],
+                  rgba=button.rgba, group=RENDER_GEOM_GROUP)
+    cap = body.add_body(name=button.cap, pos=[0, 0, button.housing_height + button.cap_height / 2])
+    cap.add_joint(name=button.press_joint, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
+                  range=[-button.travel, 0.0], stiffness=button.stiffness, damping=2.0)
+    cap.add_geom(name=f"{button.cap}_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                 size=[button.radius - 0.005, button.cap_height / 2, 0], rgba=button.rgba, group=RENDER_GEOM_GROUP)
+    cap.mass = 0.01
+    cap.inertia = [1e-6, 1e-6, 1e-6]
+    cap.explicitinertial = True
+    spec.add_exclude(bodyname1=button.name, bodyname2=button.cap)  # the cap slides into its housing

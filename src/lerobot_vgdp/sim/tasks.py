@@ -6,13 +6,13 @@ shifted/rotated at level >= 1); everything the success checks and plans see is i
 """
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
 from lerobot_vgdp.sim.franka_model import GRIPPER_MAX_WIDTH, ROBOT_BODY_PREFIX
-from lerobot_vgdp.sim.scene import ContainerSpec, ObjectSpec
+from lerobot_vgdp.sim.scene import ButtonSpec, ContainerSpec, ObjectSpec
 
 # The end-effector site sits in the middle of the finger pads; the fingertips reach this far below it.
 FINGERTIP_BELOW_SITE = 0.05
@@ -89,6 +89,10 @@ class TaskDefinition:
         max_steps: Episode length in control steps.
         success: ``(model, data) -> bool``.
         plan: ``(model, data) -> waypoints`` of the scripted expert, computed from the start state.
+        buttons: Push buttons fixed to the table.
+        failure: ``(model, data) -> bool``: the episode has failed for good (it ends, unsuccessful); None: never.
+        fixed_hues: Colour hue (0..1) an item keeps at every randomization level (the colour that names it).
+        hue_margin: Smallest hue distance of every other randomized item from each fixed hue.
     """
 
     name: str
@@ -99,6 +103,15 @@ class TaskDefinition:
     max_steps: int
     success: Callable[[mujoco.MjModel, mujoco.MjData], bool]
     plan: Callable[[mujoco.MjModel, mujoco.MjData], list[Waypoint]]
+    buttons: tuple[ButtonSpec, ...] = ()
+    failure: Callable[[mujoco.MjModel, mujoco.MjData], bool] | None = None
+    fixed_hues: dict[str, float] = field(default_factory=dict)
+    hue_margin: float = 0.0
+
+    @property
+    def colored(self) -> tuple[str, ...]:
+        """Every item whose colour the randomization levels vary (objects, containers, buttons)."""
+        return tuple(item.name for item in (*self.objects, *self.containers, *self.buttons))
 
 
 def body_yaw(data: mujoco.MjData, name: str) -> float:
@@ -280,6 +293,36 @@ def _box_plan(model, data) -> list[Waypoint]:
     ]
 
 
+# ------------------------------------------------------------------ press_red_button
+# Three buttons of one shape, size and start-pose range: only the colour tells the target (always the first,
+# red) from the distractors, so a policy that sees the geometry alone can do no better than one in three.
+BUTTON_SHAPE = {"radius": 0.04, "housing_height": 0.025, "cap_height": 0.02, "travel": 0.012, "stiffness": 400.0}
+BUTTONS = (
+    ButtonSpec("button_target", rgba=(0.85, 0.1, 0.08, 1), **BUTTON_SHAPE),
+    ButtonSpec("button_other_a", rgba=(0.1, 0.6, 0.2, 1), **BUTTON_SHAPE),
+    ButtonSpec("button_other_b", rgba=(0.15, 0.3, 0.85, 1), **BUTTON_SHAPE),
+)
+TARGET_HUE = 0.0  # red, at every level
+PRESSED_DEPTH = 0.008  # cap travel (m) that counts as a press
+BUTTON_PLACEMENT = Placement(x=(-0.15, 0.1), y=(-0.22, 0.22), clearance=0.15)
+
+
+def button_pressed(data: mujoco.MjData, button: ButtonSpec) -> bool:
+    return bool(data.joint(button.press_joint).qpos[0] < -PRESSED_DEPTH)
+
+
+def _press_plan(model, data) -> list[Waypoint]:
+    """Above the red cap, straight down with closed fingers until the cap rests on its stop, hold, back up."""
+    target = BUTTONS[0]
+    cap_top = data.body(target.cap).xpos + np.array([0, 0, target.cap_height / 2 + FINGERTIP_BELOW_SITE])
+    return [
+        Waypoint(cap_top + np.array([0, 0, 0.1]), 0.0, CLOSED),
+        Waypoint(cap_top + np.array([0, 0, 0.02]), 0.0, CLOSED),
+        Waypoint(cap_top - np.array([0, 0, target.travel + 0.004]), 0.0, CLOSED, wait_steps=3),
+        Waypoint(cap_top + np.array([0, 0, 0.08]), 0.0, CLOSED),
+    ]
+
+
 TASKS: dict[str, TaskDefinition] = {
     task.name: task
     for task in (
@@ -306,6 +349,13 @@ TASKS: dict[str, TaskDefinition] = {
             max_steps=100, success=_peg_success, plan=_peg_plan,
         ),
         *(_pick_place_task(target) for target in PICKABLE),
+        TaskDefinition(
+            name="press_red_button", language="press the red button", objects=(), containers=(), buttons=BUTTONS,
+            placements={button.name: BUTTON_PLACEMENT for button in BUTTONS}, max_steps=50,
+            success=lambda model, data: button_pressed(data, BUTTONS[0]),
+            failure=lambda model, data: any(button_pressed(data, button) for button in BUTTONS[1:]),
+            plan=_press_plan, fixed_hues={BUTTONS[0].name: TARGET_HUE}, hue_margin=0.15,
+        ),
     )
 }
 

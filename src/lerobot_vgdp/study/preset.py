@@ -14,13 +14,19 @@ split, seed) and the modality-reliance diagnostic. Paths inside a preset are rel
 
 An optional ``"depth_noise": ["none", "realsense"]`` (names of ``--env.depth_noise``, default ``["none"]``) adds
 the depth-sensor error model as an axis: every task × level × policy is trained on demonstrations recorded with
-that noise and evaluated with it.
+that noise and evaluated with it. ``"train": {"seeds": [1000, 1001, 1002]}`` adds the training seed as an axis
+(default: ``seed`` alone); a run of any seed but ``seed`` keeps its results one ``seed-<s>`` folder further down,
+so runs of ``seed`` (1000 unless set) keep the layout of studies from before seeds.
+
+An optional ``"cells"`` list makes the grid a union of sub-grids in the order given (the order runs are done in):
+each entry may narrow ``tasks``, ``levels``, ``policies`` (names of ``policies``), ``depth_noise`` and ``seeds``,
+and takes the preset's value for what it leaves out. Without it the grid is the whole product.
 
 Every key is checked when the preset is loaded; an unknown or missing key is an error naming the key and the file.
 """
 
 import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +67,7 @@ class TrainSpec:
         log_freq: Log interval in steps (the loss curve's resolution).
         num_workers: Data-loader workers.
         args: Extra ``lerobot-train`` arguments applied to every variant (after its config file).
+        seeds: Training seeds of the grid (default: ``seed`` alone); ``seed`` is the one with the plain layout.
     """
 
     steps: int
@@ -70,6 +77,41 @@ class TrainSpec:
     log_freq: int = 25
     num_workers: int = 0
     args: tuple[str, ...] = ()
+    seeds: tuple[int, ...] = ()
+
+    @property
+    def all_seeds(self) -> tuple[int, ...]:
+        return self.seeds or (self.seed,)
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """One sub-grid of ``"cells"``; None takes the preset's value.
+
+    Args:
+        tasks, levels, policies, depth_noise, seeds: The axes this sub-grid narrows.
+    """
+
+    tasks: tuple[str, ...] | None = None
+    levels: tuple[int, ...] | None = None
+    policies: tuple[str, ...] | None = None
+    depth_noise: tuple[str, ...] | None = None
+    seeds: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True, order=True)
+class Run:
+    """One training of a study grid and what it is measured on."""
+
+    policy: str
+    task: str
+    level: int
+    depth_noise: str = "none"
+    seed: int = 1000
+
+    def __str__(self) -> str:
+        noise = "" if self.depth_noise == "none" else f"/depth_noise-{self.depth_noise}"
+        return f"{self.policy}/{self.task}/L{self.level}{noise}/seed{self.seed}"
 
 
 @dataclass(frozen=True)
@@ -127,6 +169,7 @@ class StudyPreset:
         policies: Variant name → its training config; every variant gets the same demos, seed and budget.
         device: Torch device of training and evaluation.
         depth_noise: Depth-sensor error models (``--env.depth_noise``), one more axis of the grid.
+        cells: Sub-grids whose union is the grid (see the module docstring); empty: the whole product.
     """
 
     name: str
@@ -141,6 +184,20 @@ class StudyPreset:
     description: str = ""
     device: str = "cpu"
     depth_noise: tuple[str, ...] = ("none",)
+    cells: tuple[CellSpec, ...] = ()
+
+    def runs(self) -> list[Run]:
+        """Every training of the study, in the order the study does them (each once)."""
+        grids = self.cells or (CellSpec(),)
+        keys: dict[Run, None] = {}
+        for cell in grids:
+            for seed in cell.seeds or self.train.all_seeds:
+                for noise in cell.depth_noise or self.depth_noise:
+                    for task in cell.tasks or self.tasks:
+                        for level in cell.levels or self.levels:
+                            for policy in cell.policies or tuple(self.policies):
+                                keys[Run(policy, task, level, noise, seed)] = None
+        return list(keys)
 
     def to_json(self) -> dict[str, Any]:
         """The resolved preset, recorded with the results (``study.json``) to detect a changed study."""
@@ -152,6 +209,10 @@ class StudyPreset:
         }
         if self.depth_noise == ("none",):  # absent, as in the study.json of studies from before this axis existed
             content.pop("depth_noise")
+        if not self.cells:  # likewise for the newer axes
+            content.pop("cells")
+        if not self.train.seeds:
+            content["train"].pop("seeds")
         return json.loads(json.dumps(content, default=str))
 
 
@@ -198,7 +259,17 @@ def load_preset(name_or_path: str | Path) -> StudyPreset:
         device=raw.get("device", "cpu"),
         depth_noise=_choices(raw, "depth_noise", DEPTH_NOISE_NAMES, where) if "depth_noise" in raw else ("none",),
     )
-    return preset
+    cells = tuple(_cell(index, cell, preset, where) for index, cell in enumerate(raw.get("cells") or []))
+    return replace(preset, cells=cells)
+
+
+def _cell(index: int, raw: Any, preset: StudyPreset, where: str) -> CellSpec:
+    """A ``"cells"`` entry, each axis a subset of the preset's own."""
+    where = f"{where}, cells[{index}]"
+    _check_keys(raw, CellSpec, where)
+    axes = {"tasks": preset.tasks, "levels": preset.levels, "policies": tuple(preset.policies),
+            "depth_noise": preset.depth_noise, "seeds": preset.train.all_seeds}
+    return CellSpec(**{axis: _choices(raw, axis, allowed, where) for axis, allowed in axes.items() if axis in raw})
 
 
 def _check_keys(raw: Any, cls: type, where: str) -> None:
@@ -241,6 +312,11 @@ def _section(raw: dict, key: str, cls: type, where: str) -> Any:
         if spec.name == "args":
             if not isinstance(value, list) or not all(isinstance(a, str) and a.startswith("--") for a in value):
                 raise PresetError(f"{where}: 'args' must be a list of '--key=value' strings, got {value!r}.")
+            value = tuple(value)
+        elif spec.name == "seeds":
+            if (not isinstance(value, list) or not value or len(set(value)) != len(value)
+                    or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)):
+                raise PresetError(f"{where}: 'seeds' must list distinct non-negative integers, got {value!r}.")
             value = tuple(value)
         elif value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
             raise PresetError(f"{where}: {spec.name!r} must be a non-negative integer, got {value!r}.")

@@ -13,7 +13,9 @@ IID and OOD scenes and diagnosed for modality reliance on held-out episodes. Two
 
 With a preset's ``depth_noise`` axis, a run with noise ``<n>`` other than "none" has its demonstrations recorded
 with ``vgdp-generate-demos --depth-noise=<n>`` and is evaluated with ``--env.depth_noise=<n>``; each of its folders
-above gets one more component, ``level<L>/depth_noise-<n>/``, so noise-free runs keep the layout above.
+above gets one more component, ``level<L>/depth_noise-<n>/``, so noise-free runs keep the layout above. A run of a
+training seed other than the preset's ``train.seed`` (the ``seeds`` axis) gets one more, ``seed-<s>/``; all seeds
+of a task × level share its demonstrations.
 
 Resuming: a stage whose result is in ``output_dir`` is never redone, a killed training restarts from its last
 checkpoint (``--resume=true``), and finished datasets are reused. Every result of a run carries the ``run_id``
@@ -28,12 +30,11 @@ import logging
 import shutil
 import time
 import uuid
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
-from lerobot_vgdp.study.preset import StudyPreset
+from lerobot_vgdp.study.preset import Run, StudyPreset
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit
 from lerobot_vgdp.study.report import (
@@ -44,26 +45,12 @@ from lerobot_vgdp.study.report import (
     TRAIN_RESULT,
     run_dir,
 )
-from lerobot_vgdp.study.training_log import loss_curve, start_marker, training_attempts
+from lerobot_vgdp.study.training_log import kept_wall_time, loss_curve, start_marker, training_attempts
 
 STUDY_FILE = "study.json"
 RUN_RECORD = "run.json"
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Run:
-    """One training of the study and everything measured on its checkpoint."""
-
-    policy: str
-    task: str
-    level: int
-    depth_noise: str = "none"
-
-    def __str__(self) -> str:
-        noise = "" if self.depth_noise == "none" else f"/{DEPTH_NOISE_DIR}{self.depth_noise}"
-        return f"{self.policy}/{self.task}/L{self.level}{noise}"
 
 
 class Protocol:
@@ -84,15 +71,17 @@ class Protocol:
 
     # ------------------------------------------------------------------ layout
     def runs(self) -> list[Run]:
-        p = self.preset
-        return [Run(policy, task, level, noise)
-                for noise in p.depth_noise for task in p.tasks for level in p.levels for policy in p.policies]
+        return self.preset.runs()
+
+    def _layout(self, runs_dir: Path, run: Run) -> Path:
+        seed = None if run.seed == self.preset.train.seed else run.seed
+        return run_dir(runs_dir, run.policy, run.task, run.level, run.depth_noise, seed)
 
     def result_dir(self, run: Run) -> Path:
-        return run_dir(self.output_dir / "runs", run.policy, run.task, run.level, run.depth_noise)
+        return self._layout(self.output_dir / "runs", run)
 
     def run_work_dir(self, run: Run) -> Path:
-        return run_dir(self.work_dir / "runs", run.policy, run.task, run.level, run.depth_noise)
+        return self._layout(self.work_dir / "runs", run)
 
     def eval_result(self, run: Run, split: str) -> Path:
         return self.result_dir(run) / split / EVAL_INFO
@@ -215,7 +204,7 @@ class Protocol:
             f"--dataset.repo_id={self.repo_id(run.task, run.level, 'train', run.depth_noise)}",
             f"--dataset.root={dataset}",
             f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.train.steps}",
-            f"--batch_size={p.train.batch_size}", f"--seed={p.train.seed}", f"--save_freq={p.train.save_freq}",
+            f"--batch_size={p.train.batch_size}", f"--seed={run.seed}", f"--save_freq={p.train.save_freq}",
             f"--log_freq={p.train.log_freq}", f"--num_workers={p.train.num_workers}", "--env_eval_freq=0",
             "--wandb.enable=false", f"--policy.device={p.device}", "--policy.push_to_hub=false",
             f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
@@ -261,7 +250,8 @@ class Protocol:
         """Writes ``train.json``: settings, steps, wall time, loss curve, hardware and commit of the training."""
         record = self._run_record(run)
         log = self.run_work_dir(run) / "train.log"
-        attempts = training_attempts(log)
+        attempts = training_attempts(log, self.preset.train.log_freq)
+        kept_s, discarded_s = kept_wall_time(attempts)
         train_config = self.checkpoint(run) / "pretrained_model" / "train_config.json"
         info = json.loads((dataset / "meta" / "info.json").read_text())
         result = {
@@ -271,8 +261,9 @@ class Protocol:
             "policy_config": self.preset.policies[run.policy].config.name,
             "steps": self._trained_steps(run),
             "batch_size": self.preset.train.batch_size,
-            "seed": self.preset.train.seed,
-            "wall_s": sum(a["wall_s"] for a in attempts),
+            "seed": run.seed,
+            "wall_s": kept_s,
+            "discarded_wall_s": discarded_s,
             "attempts": attempts,
             "dataset": {"episodes": info["total_episodes"], "frames": info["total_frames"],
                         "image_size": self.preset.demos.image_size, "seed": self.preset.demos.seed},

@@ -33,8 +33,10 @@ from lerobot_vgdp.study.figures import write_plots
 from lerobot_vgdp.study.report_markdown import report_markdown
 
 EVAL_INFO = "eval_info.json"
-# A run with depth noise keeps its results one folder below its noise-free twin: level<L>/depth_noise-<name>/.
+# A run with depth noise keeps its results one folder below its noise-free twin: level<L>/depth_noise-<name>/;
+# a run of another training seed than the study's base seed one more: .../seed-<s>/.
 DEPTH_NOISE_DIR = "depth_noise-"
+SEED_DIR = "seed-"
 TRAIN_RESULT = "train.json"
 RELIANCE_RESULT = "reliance.json"
 RELIANCE_BY_STEP_DIR = "reliance_by_step"  # <step>.json per intermediate checkpoint, beside reliance.json
@@ -64,10 +66,13 @@ class CellResult:
     n_episodes: int
 
 
-def run_dir(runs_dir: Path, policy: str, task: str, level: int, depth_noise: str = "none") -> Path:
-    """Where one training's results live; with depth noise, one ``depth_noise-<name>`` folder further down."""
+def run_dir(runs_dir: Path, policy: str, task: str, level: int, depth_noise: str = "none",
+            seed: int | None = None) -> Path:
+    """Where one training's results live; with depth noise, one ``depth_noise-<name>`` folder further down, and for
+    a seed other than the study's base seed (None) one ``seed-<s>`` folder more."""
     level_dir = runs_dir / policy / task / f"level{level}"
-    return level_dir if depth_noise == "none" else level_dir / f"{DEPTH_NOISE_DIR}{depth_noise}"
+    noise_dir = level_dir if depth_noise == "none" else level_dir / f"{DEPTH_NOISE_DIR}{depth_noise}"
+    return noise_dir if seed is None else noise_dir / f"{SEED_DIR}{seed}"
 
 
 def cell_dir(runs_dir: Path, policy: str, task: str, level: int, split: str, depth_noise: str = "none") -> Path:

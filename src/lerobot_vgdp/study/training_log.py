@@ -69,24 +69,47 @@ def _timestamp(line: str) -> datetime | None:
     return None if match is None else datetime.fromisoformat(f"{match[1]} {match[2]}")
 
 
-def training_attempts(log_path: str | Path) -> list[dict[str, float]]:
+def training_attempts(log_path: str | Path, log_freq: int | None = None) -> list[dict[str, float]]:
     """One dict per (re)start: ``start_step``, ``wall_s`` (between its first and last timestamp), ``threads`` and
-    ``commit`` (None where the marker predates them)."""
+    ``commit`` (None where the marker predates them); with ``log_freq`` also ``last_step``, the last step it logged
+    (its start step when it logged none)."""
     attempts: list[dict] = []
     for line in _lines(log_path):
         if line.startswith(START_MARKER):
             threads, commit = THREADS.search(line), COMMIT.search(line)
             attempts.append({"start_step": _marker_step(line), "first": _timestamp(line), "last": None,
                              "threads": None if threads is None else int(threads[1]),
-                             "commit": None if commit is None else commit[1]})
-        elif attempts and (stamp := _timestamp(line)) is not None:
+                             "commit": None if commit is None else commit[1], "logged": 0})
+            continue
+        if attempts and " step:" in line and " loss:" in line:
+            attempts[-1]["logged"] += 1
+        if attempts and (stamp := _timestamp(line)) is not None:
             attempts[-1]["first"] = attempts[-1]["first"] or stamp
             attempts[-1]["last"] = stamp
-    return [
-        {"start_step": a["start_step"], "threads": a["threads"], "commit": a["commit"],
-         "wall_s": (a["last"] - a["first"]).total_seconds() if a["first"] and a["last"] else 0.0}
-        for a in attempts
-    ]
+    result = []
+    for a in attempts:
+        entry = {"start_step": a["start_step"], "threads": a["threads"], "commit": a["commit"],
+                 "wall_s": (a["last"] - a["first"]).total_seconds() if a["first"] and a["last"] else 0.0}
+        if log_freq is not None:
+            first = (a["start_step"] // log_freq + 1) * log_freq
+            entry["last_step"] = first + (a["logged"] - 1) * log_freq if a["logged"] else a["start_step"]
+        result.append(entry)
+    return result
+
+
+def kept_wall_time(attempts: list[dict]) -> tuple[float, float]:
+    """(kept, discarded) wall seconds of :func:`training_attempts` (with ``last_step``): the part of an attempt
+    past the step the next one resumed from was redone, and an attempt the next one started over from scratch
+    was thrown away; each attempt's wall time is split in proportion to its steps."""
+    kept = discarded = 0.0
+    for index, attempt in enumerate(attempts):
+        done = attempt["last_step"] - attempt["start_step"]
+        resumed_at = attempts[index + 1]["start_step"] if index + 1 < len(attempts) else attempt["last_step"]
+        useful = max(0, min(attempt["last_step"], resumed_at) - attempt["start_step"])
+        share = useful / done if done > 0 else float(index + 1 == len(attempts))
+        kept += attempt["wall_s"] * share
+        discarded += attempt["wall_s"] * (1 - share)
+    return kept, discarded
 
 
 def loss_curve(log_path: str | Path, log_freq: int) -> list[dict[str, float]]:

@@ -1,0 +1,81 @@
+"""vgdp-study's training-seed axis and sub-grids: which runs a preset makes, in which order, where their results
+live (seed 1000 where results always lived), and the shipped cpu_robustness preset."""
+
+import pytest
+from test_study_protocol import write_study
+
+from lerobot_vgdp.study.preset import PresetError, Run, load_preset
+from lerobot_vgdp.study.protocol import Protocol
+from lerobot_vgdp.study.training_log import kept_wall_time
+
+
+def make_protocol(tmp_path, **changes) -> Protocol:
+    return Protocol(load_preset(write_study(tmp_path, **changes)), tmp_path / "results", tmp_path / "work", threads=1)
+
+
+def test_seeds_multiply_the_runs_and_only_other_seeds_get_a_folder_of_their_own(tmp_path):
+    plain = make_protocol(tmp_path)
+    assert {run.seed for run in plain.runs()} == {1000} and "seeds" not in plain.preset.to_json()["train"]
+    seeded = make_protocol(tmp_path, train__seeds=[1000, 7])
+    assert len(seeded.runs()) == 2 * len(plain.runs())
+    base, other = Run("vgdp", "close_box", 0, seed=1000), Run("vgdp", "close_box", 0, seed=7)
+    assert seeded.result_dir(base) == plain.result_dir(base) == tmp_path / "results/runs/vgdp/close_box/level0"
+    assert seeded.result_dir(other) == seeded.result_dir(base) / "seed-7"
+    assert seeded.run_work_dir(other) == tmp_path / "work/runs/vgdp/close_box/level0/seed-7"
+    dataset = tmp_path / "dataset"
+    assert "--seed=7" in seeded.train_command(other, dataset)
+    assert "--seed=1000" in seeded.train_command(base, dataset)
+    assert seeded.train_command(other, dataset).count(f"--dataset.root={dataset}") == 1  # seeds share the demos
+
+
+def test_cells_make_the_grid_a_union_of_sub_grids_in_their_order(tmp_path):
+    protocol = make_protocol(tmp_path, levels=[0, 2], depth_noise=["none", "realsense"], train__seeds=[1000, 1001],
+                             cells=[{"levels": [2], "depth_noise": ["realsense"], "seeds": [1000]},
+                                    {"policies": ["dp3"], "levels": [0, 2], "seeds": [1000, 1001]},
+                                    {"policies": ["dp3"], "levels": [2], "depth_noise": ["realsense"]}])
+    runs = protocol.runs()
+    assert runs[:2] == [Run("vgdp", "close_box", 2, "realsense", 1000), Run("dp3", "close_box", 2, "realsense", 1000)]
+    assert len(runs) == len(set(runs)) == 2 + 2 * 2 * 2 - 1  # repeated runs count once (the last cell adds none)
+    assert Run("dp3", "close_box", 2, "realsense", 1001) in runs
+    assert Run("vgdp", "close_box", 0, "none", 1000) not in runs
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"train__seeds": [1, 1]}, "'seeds' must list distinct non-negative integers"),
+        ({"train__seeds": []}, "'seeds' must list distinct non-negative integers"),
+        ({"cells": [{"policies": ["act"]}]}, "cells[0]: 'policies' must list distinct values of ['vgdp', 'dp3']"),
+        ({"cells": [{"seeds": [5]}]}, "cells[0]: 'seeds' must list distinct values of [1000]"),
+        ({"cells": [{"level": [0]}]}, "cells[0]: unknown key(s) ['level']"),
+    ],
+)
+def test_bad_seeds_and_cells_are_rejected_naming_the_key(tmp_path, changes, message):
+    with pytest.raises(PresetError) as error:
+        load_preset(write_study(tmp_path, **changes))
+    assert message in str(error.value)
+
+
+def test_the_robustness_preset_is_the_cpu_protocol_on_the_runs_issue_19_asks_for():
+    cpu, robustness = load_preset("cpu"), load_preset("cpu_robustness")
+    assert (robustness.demos, robustness.eval, robustness.reliance) == (cpu.demos, cpu.eval, cpu.reliance)
+    assert robustness.train.steps == cpu.train.steps and robustness.train.args == cpu.train.args
+    assert robustness.policies == cpu.policies
+    runs = robustness.runs()
+    four = set(cpu.policies)
+    for task, level, noise in (("press_red_button", 0, "none"), ("press_red_button", 2, "none"),
+                               ("close_box", 2, "realsense")):
+        assert {r.policy for r in runs if (r.task, r.level, r.depth_noise) == (task, level, noise)} == four
+    seeds = {(r.policy, r.seed) for r in runs if (r.task, r.level, r.depth_noise) == ("close_box", 2, "none")}
+    assert seeds == {(policy, seed) for policy in ("vgdp", "dp3") for seed in (1000, 1001, 1002)}
+    assert len(runs) == 18
+
+
+def test_wall_time_keeps_only_the_steps_that_made_the_checkpoint():
+    attempts = [
+        {"start_step": 0, "last_step": 100, "wall_s": 50.0},  # killed before its first checkpoint: started over
+        {"start_step": 0, "last_step": 800, "wall_s": 400.0},  # killed at 800, resumed from the checkpoint at 500
+        {"start_step": 500, "last_step": 1500, "wall_s": 500.0},
+    ]
+    kept, discarded = kept_wall_time(attempts)
+    assert kept == pytest.approx(250.0 + 500.0) and discarded == pytest.approx(50.0 + 150.0)
