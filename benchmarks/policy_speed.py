@@ -29,9 +29,10 @@ from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 from lerobot.policies.factory import make_pre_post_processors
 
+from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, look_at_extrinsics
 from lerobot_vgdp.geometry.synthetic import render_tabletop
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
+from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
 UNETS = {"lerobot": (512, 1024, 2048), "paper": (256, 512, 1024), "cpu": (64, 128, 256)}

@@ -15,7 +15,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 from PIL import Image
 
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
+from lerobot_vgdp.constants import POINTCLOUD_KEY
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
 PANEL = 256

@@ -3,7 +3,8 @@
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
+from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
+from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 
 SIZE = 32
 POINTS = 64

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_vgdp.envs.configs import DEPTH_NOISE_NAMES, EnvDepthToImageStep, VgdpFrankaEnv
+from lerobot_vgdp.constants import DEPTH_NOISE_NAMES
+from lerobot_vgdp.envs.configs import EnvDepthToImageStep, VgdpFrankaEnv
 from lerobot_vgdp.sim.depth_noise import (
     DEPTH_NOISE_PRESETS,
     DEPTH_NOISE_STRENGTH_POOLS,
@@ -133,7 +134,7 @@ def test_bad_parameters_name_the_key_and_the_value():
     names = r"\['none', 'realsense', 'heavy'\]"
     with pytest.raises(ValueError, match=rf"'depth_noise' must be one of {names}, got 'kinect'"):
         sample_depth_noise("kinect", "iid", np.random.default_rng(0))
-    with pytest.raises(ValueError, match="--env.depth_noise must be one of"):
+    with pytest.raises(ValueError, match="'--env.depth_noise' must be one of"):
         VgdpFrankaEnv(task="close_box", depth_noise="kinect")
     with pytest.raises(ValueError, match=r"RGB image of shape \(4, 4, 3\), got \(4, 5, 3\)"):
         apply_depth_noise(np.ones((4, 4), np.float32), DepthNoise(), np.random.default_rng(0),

@@ -19,7 +19,7 @@ from lerobot.policies.factory import make_pre_post_processors
 from safetensors.torch import load_file, save_file
 from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
 
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
+from lerobot_vgdp.constants import POINTCLOUD_KEY
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 from lerobot_vgdp.policy.offline import (
     action_errors,

@@ -1,5 +1,6 @@
 """Simulated Franka RGB-D benchmark: experts, randomization, camera geometry, bad arguments."""
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -9,7 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_vgdp.envs.configs import GYM_ID, TASK_NAMES, VgdpFrankaEnv
+from lerobot_vgdp.constants import TASK_NAMES
+from lerobot_vgdp.envs.configs import GYM_ID, VgdpFrankaEnv
 from lerobot_vgdp.sim import franka_model
 from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 from lerobot_vgdp.sim.randomization import CAMERA_OFFSET_POOLS, HUE_POOLS, TABLE_POSE_POOLS, TEXTURE_POOLS
@@ -196,19 +198,19 @@ def test_workspace_box_keeps_objects_and_cuts_table_top_floor_wall_and_base(task
 
 
 def test_bad_arguments_give_clear_errors():
-    with pytest.raises(ValueError, match="Unknown --env.task"):
+    with pytest.raises(ValueError, match=r"'--env.task' must be one of \['close_box', .*'press_red_button'\], got 'op"):
         VgdpFrankaEnv(task="open_door")
     with pytest.raises(ValueError, match="level"):
         VgdpFrankaEnv(task="close_box", level=3)
     with pytest.raises(ValueError, match="split"):
         VgdpFrankaEnv(task="close_box", split="test")
-    with pytest.raises(ValueError, match="Unknown task"):
+    with pytest.raises(ValueError, match="'task' must be one of"):
         FrankaRGBDEnv(task="open_door")
     with pytest.raises(ValueError, match="level"):
         FrankaRGBDEnv(task="close_box", level=3)
     with pytest.raises(ValueError, match=r"'video_size' must be an integer in \[16, 1024\], got 8"):
         FrankaRGBDEnv(task="close_box", video_size=8)
-    with pytest.raises(ValueError, match=r"--env.camera_fault must be one of \['none', 'rgb', 'depth'\], got 'ir'"):
+    with pytest.raises(ValueError, match=r"'--env.camera_fault' must be one of \['none', 'rgb', 'depth'\], got 'ir'"):
         VgdpFrankaEnv(task="close_box", camera_fault="ir")
     with pytest.raises(ValueError, match=r"'camera_fault' must be one of .*, got 'ir'"):
         FrankaRGBDEnv(task="close_box", camera_fault="ir")
@@ -249,3 +251,25 @@ def test_video_frames_are_rendered_at_video_size_only_when_asked():
     observation, _ = same.reset(seed=0)
     assert same.render() is same._rgb
     same.close()
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_no_task_succeeds_at_reset_by_holding_still_or_by_a_motion_that_misses_the_objects(task):
+    """A success check that always (or too easily) returns True would pass every evaluation: each task's must stay
+    False from reset through an episode of holding still, and through the expert's motion moved 25 cm aside."""
+    env = FrankaRGBDEnv(task=task, level=0, image_size=16, render_images=False)
+    observation, info = env.reset(seed=0)
+    assert not info["is_success"] and not env.task.success(env.model, env.data)
+    for _ in range(env.max_episode_steps):
+        observation, _, terminated, truncated, info = env.step(observation["agent_pos"])
+        assert not info["is_success"] and not terminated
+    assert truncated
+    env.reset(seed=0)
+    expert = env.expert()
+    aside = np.array([0.0, 0.25 if env.data.site_xpos[env.indices.end_effector_site][1] < 0.1 else -0.25, 0.0])
+    expert.waypoints = [dataclasses.replace(w, position=w.position + aside) for w in expert.waypoints]
+    for _ in range(env.max_episode_steps):
+        _, _, terminated, truncated, info = env.step(expert.act(env.data))
+        assert not info["is_success"]
+        if terminated or truncated:
+            break

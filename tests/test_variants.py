@@ -8,7 +8,7 @@ import torch
 from policy_helpers import online_frame, small_config, training_batch
 from torch import nn
 
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
+from lerobot_vgdp.constants import POINTCLOUD_KEY
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy, model_card_section
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder, register_variant, registered_encoders
 from lerobot_vgdp.policy.processor_vgdp import make_vgdp_pre_post_processors

@@ -17,10 +17,11 @@ from tabletop_dataset import DEPTH_KEY, RGB_KEY, WORKSPACE, tabletop_camera, tab
 from torch.utils.data import default_collate
 
 from lerobot_vgdp.cli.viz import main, run
+from lerobot_vgdp.constants import POINTCLOUD_KEY
 from lerobot_vgdp.geometry.camera import MissingCameraParamsError
 from lerobot_vgdp.geometry.depth import to_metres
 from lerobot_vgdp.geometry.pointcloud import depth_to_pointcloud
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, VGDPConfig
+from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
 rerun_experimental = pytest.importorskip("rerun.experimental", reason="vgdp-viz needs the viz extra (rerun-sdk)")

@@ -1,1 +1,5 @@
-import lerobot_vgdp  # noqa: F401  (registers the vgdp policy, processor steps, env, robot and teleoperator)
+"""The module LeRobot's plugin discovery imports (the distribution ``lerobot_policy_vgdp``): it registers VGDP."""
+
+import lerobot_vgdp
+
+lerobot_vgdp.register()

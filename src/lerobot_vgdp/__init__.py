@@ -1,31 +1,50 @@
 """Visual-Geometry Diffusion Policy (VGDP) for LeRobot.
 
-Importing this package registers everything LeRobot's stock commands look up by name:
+Importing this package is light (no torch, LeRobot or MuJoCo), so the ``vgdp-*`` tools answer ``--help`` at once.
+:func:`register` makes everything LeRobot's stock commands look up by name known to LeRobot:
 
 - the policy config ``vgdp`` (``lerobot-train --policy.type=vgdp``),
 - the processor steps ``vgdp_depth_to_metres``, ``vgdp_depth_to_pointcloud`` and ``vgdp_check_input_shapes``
   (rebuilt from ``policy_preprocessor.json``),
 - the simulated Franka RGB-D env ``vgdp_franka`` (``lerobot-eval --env.type=vgdp_franka``),
-- the Franka robot and the GELLO teleoperator (``lerobot-record/-replay/-teleoperate/-rollout``).
+- the Franka robot and the GELLO teleoperator (``lerobot-record/-replay/-teleoperate/-rollout``),
 
-It also puts the fast dataset reader (``lerobot_vgdp.datasets``: decoded-frame cache, in-memory columns) behind
-LeRobot's, which returns the same samples; ``VGDP_FAST_READER=0`` turns it off.
+and puts the fast dataset reader (``lerobot_vgdp.datasets``: decoded-frame cache, in-memory columns) behind
+LeRobot's; it returns the same samples, and ``VGDP_FAST_READER=0`` turns it off.
 
 LeRobot imports the distribution's module ``lerobot_policy_vgdp`` by itself (its name starts with
-``lerobot_policy_``), which imports this package. Heavy or hardware-only dependencies (MuJoCo rendering,
-pyrealsense2, franky) are imported lazily by the modules that need them.
+``lerobot_policy_``), which calls :func:`register`; from Python, ``import lerobot_policy_vgdp`` does the same.
+Heavy or hardware-only dependencies (MuJoCo rendering, pyrealsense2, franky) load only in the modules that need them.
 """
 
-from lerobot_vgdp import datasets as _fast_reader
-from lerobot_vgdp.cameras import configs as _camera_configs  # noqa: F401  (mujoco_rgbd, realsense_rgbd)
-from lerobot_vgdp.envs import configs as _env_configs  # noqa: F401  (vgdp_franka + its env processor step)
-from lerobot_vgdp.geometry import depth as _depth_step  # noqa: F401  (vgdp_depth_to_metres)
-from lerobot_vgdp.geometry import processor_step as _processor_step  # noqa: F401  (vgdp_depth_to_pointcloud)
-from lerobot_vgdp.policy import input_check as _input_check  # noqa: F401  (vgdp_check_input_shapes)
-from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
-from lerobot_vgdp.robots.franka import config_franka as _robot_config  # noqa: F401  (franka)
-from lerobot_vgdp.teleoperators.gello import config_gello as _teleop_config  # noqa: F401  (gello)
+_registered = False
 
-_fast_reader.install()
 
-__all__ = ["VGDPConfig"]
+def register() -> None:
+    """Registers the policy, its processor steps, the env, the robot and the teleoperator with LeRobot (once)."""
+    global _registered
+    if _registered:
+        return
+    from lerobot_vgdp import datasets  # noqa: F401  (installs the fast reader)
+    from lerobot_vgdp.cameras import configs as _camera_configs  # noqa: F401  (mujoco_rgbd, realsense_rgbd)
+    from lerobot_vgdp.envs import configs as _env_configs  # noqa: F401  (vgdp_franka + its env processor step)
+    from lerobot_vgdp.geometry import depth as _depth_step  # noqa: F401  (vgdp_depth_to_metres)
+    from lerobot_vgdp.geometry import processor_step as _processor_step  # noqa: F401  (vgdp_depth_to_pointcloud)
+    from lerobot_vgdp.policy import configuration_vgdp as _policy_config  # noqa: F401  (vgdp, vgdp_adam)
+    from lerobot_vgdp.policy import input_check as _input_check  # noqa: F401  (vgdp_check_input_shapes)
+    from lerobot_vgdp.robots.franka import config_franka as _robot_config  # noqa: F401  (franka)
+    from lerobot_vgdp.teleoperators.gello import config_gello as _teleop_config  # noqa: F401  (gello)
+
+    _registered = True
+
+
+def __getattr__(name: str):
+    if name == "VGDPConfig":
+        register()
+        from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
+
+        return VGDPConfig
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["VGDPConfig", "register"]

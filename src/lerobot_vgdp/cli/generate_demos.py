@@ -20,18 +20,18 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from lerobot.configs.video import DepthEncoderConfig
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from tqdm import tqdm
 
-from lerobot_vgdp.envs.configs import DEPTH_KEY, DEPTH_NOISE_NAMES, TASK_NAMES
+from lerobot_vgdp.constants import DEPTH_KEY, DEPTH_NOISE_NAMES, TASK_NAMES
 from lerobot_vgdp.franka_conventions import MOTOR_NAMES
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, camera_feature_info, extrinsics_key
-from lerobot_vgdp.sim.depth_noise import depth_noise_info
-from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
-from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS
+
+if TYPE_CHECKING:  # LeRobot and MuJoCo load when demonstrations are made, not for --help
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 
 # Depth range of the encoder: the scene is 0.3-3 m from the camera; 12-bit log quantization then keeps the
 # round-trip error under 1 mm.
@@ -43,6 +43,8 @@ OWNER_FILE = "owner.pid"
 
 def dataset_features(image_size: int, level: int, intrinsics: CameraIntrinsics, extrinsics: np.ndarray,
                      depth_noise: dict | None = None) -> dict:
+    from lerobot_vgdp.sim.scene import WORKSPACE_BOUNDS
+
     """LeRobot features of the demonstrations; ``extrinsics`` is the camera pose at the first reset (at L2, where
     the camera moves between episodes, every frame also carries its own pose, which the policy step prefers);
     ``depth_noise`` is recorded in the depth's ``info`` (``depth_noise_info``; None = perfect depth)."""
@@ -68,7 +70,7 @@ def dataset_features(image_size: int, level: int, intrinsics: CameraIntrinsics, 
     return features
 
 
-def run_expert_episode(env: FrankaRGBDEnv, seed: int) -> tuple[list[dict], bool]:
+def run_expert_episode(env: "FrankaRGBDEnv", seed: int) -> tuple[list[dict], bool]:
     """One expert rollout; frames hold the observation at each step and the action taken from it."""
     observation, _ = env.reset(seed=seed)
     expert = env.expert()
@@ -83,7 +85,7 @@ def run_expert_episode(env: FrankaRGBDEnv, seed: int) -> tuple[list[dict], bool]
     return frames, success
 
 
-def _frame_observation(env: FrankaRGBDEnv, observation: dict) -> dict:
+def _frame_observation(env: "FrankaRGBDEnv", observation: dict) -> dict:
     frame = {
         "observation.images.front": observation["pixels"]["front"],
         DEPTH_KEY: observation["front_depth"],
@@ -100,6 +102,12 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
 
     Returns the dataset root. Raises if ``root`` already exists or the expert succeeds too rarely.
     """
+    from lerobot.configs.video import DepthEncoderConfig
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_vgdp.sim.depth_noise import depth_noise_info
+    from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
+
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"'episodes' must be a positive integer, got {episodes!r}.")
     root = Path(root)
@@ -156,8 +164,10 @@ def remove_stale_staging(root: Path) -> list[Path]:
     return stale
 
 
-def _record(env: FrankaRGBDEnv, dataset: LeRobotDataset, episodes: int, seed: int) -> int:
+def _record(env: "FrankaRGBDEnv", dataset: "LeRobotDataset", episodes: int, seed: int) -> int:
     """Add successful expert episodes until there are ``episodes``; returns how many failures were discarded."""
+    from tqdm import tqdm
+
     kept, attempt = 0, 0
     with tqdm(total=episodes, desc=f"{env.task.name} L{env.level} {env.split}", unit="episode") as progress:
         while kept < episodes:

@@ -102,7 +102,9 @@ def enable_vgdp_serving() -> None:
     _require_grpc()
     from lerobot.async_inference import constants, policy_server
 
-    import lerobot_vgdp  # noqa: F401  (registers the vgdp config, its processor steps, cameras and robot)
+    import lerobot_vgdp
+
+    lerobot_vgdp.register()  # registers the vgdp config, its processor steps, cameras and robot
 
     # In place: policy_server did `from .constants import SUPPORTED_POLICIES`, so rebinding would not reach it.
     if POLICY_TYPE not in constants.SUPPORTED_POLICIES:

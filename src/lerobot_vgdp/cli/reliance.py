@@ -47,7 +47,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def measure(args: argparse.Namespace) -> dict:
     import torch
 
-    import lerobot_vgdp  # noqa: F401  (registers the policy type and the point-cloud step)
+    import lerobot_vgdp
+
+    lerobot_vgdp.register()  # registers the policy type and the point-cloud step
     from lerobot_vgdp.policy.offline import (
         dataset_windows,
         episode_starts,

@@ -28,7 +28,7 @@ import os
 import shlex
 from pathlib import Path
 
-from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
 from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol

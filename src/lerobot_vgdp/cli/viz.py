@@ -71,7 +71,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def frames_of(args: argparse.Namespace):
     """(scene, frames) of the dataset episode or the live simulator."""
-    import lerobot_vgdp  # noqa: F401  (registers the policy type, the processor steps and the env)
+    import lerobot_vgdp
+
+    lerobot_vgdp.register()  # registers the policy type, the processor steps and the env
     from lerobot_vgdp.policy.offline import load_checkpoint
     from lerobot_vgdp.viz.sources import dataset_frames, open_episode
 

@@ -1,7 +1,8 @@
 """Faster reading of LeRobotDatasets in training, with the samples LeRobot's own reader returns.
 
-:func:`install` (called when ``lerobot_vgdp`` is imported, so in every LeRobot command that discovers the plugin)
-puts two things behind LeRobot's dataset reader:
+:func:`install` puts these behind LeRobot's dataset reader, when this package is imported: by
+``lerobot_vgdp.register()`` (so in every LeRobot command that discovers the plugin) and in DataLoader worker processes,
+which import it to unpickle the in-memory columns:
 
 - ``decoded_video``: a video file is decoded once, whole, and cached on disk; PyAV requests are served from it;
 - ``columns``: the tabular columns are held as tensors in front of the Hugging Face dataset (LeRobot 0.6.1 spends
@@ -88,3 +89,6 @@ def uninstall() -> None:
     while _replaced:
         owner, name, original = _replaced.pop()
         setattr(owner, name, original)
+
+
+install()

@@ -18,24 +18,13 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline, ProcessorStepRegistry
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
+from lerobot_vgdp.constants import CAMERA, DEPTH_KEY, check_env_arguments
 from lerobot_vgdp.geometry.camera import extrinsics_key
 from lerobot_vgdp.geometry.depth import depth_to_millimetres
 
 GYM_ID = "vgdp/FrankaRGBD-v0"
-CAMERA = "front"
 DEPTH_ENV_KEY = f"{CAMERA}_depth"
-DEPTH_KEY = f"{OBS_IMAGES}.{DEPTH_ENV_KEY}"
 EXTRINSICS_ENV_KEY = f"{CAMERA}_extrinsics"
-# Task names, kept here (not imported from tasks.py, which needs MuJoCo) so that bad CLI input fails early.
-TASK_NAMES = ("close_box", "stack_cube", "insert_peg", "pick_place_butter", "pick_place_tomato", "pick_place_soup",
-              "press_red_button")
-# The paper's randomization levels (L0 fixed, L1 appearance and table pose, L2 also the camera) and scene splits.
-LEVELS = (0, 1, 2)
-SPLITS = ("iid", "ood")
-# Depth-sensor error models of ``--env.depth_noise`` (``lerobot_vgdp.sim.depth_noise``); "none" = perfect depth.
-DEPTH_NOISE_NAMES = ("none", "realsense", "heavy")
-# Failed camera streams of ``--env.camera_fault``: the RGB frames arrive black, or the depth frames hold no valid pixel.
-CAMERA_FAULTS = ("none", "rgb", "depth")
 
 if GYM_ID not in gym.registry:
     gym.register(id=GYM_ID, entry_point="lerobot_vgdp.sim.franka_env:FrankaRGBDEnv")
@@ -121,16 +110,8 @@ class VgdpFrankaEnv(EnvConfig):
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.task not in TASK_NAMES:
-            raise ValueError(f"Unknown --env.task {self.task!r}; expected one of {list(TASK_NAMES)}.")
-        if self.level not in LEVELS:
-            raise ValueError(f"--env.level must be one of {list(LEVELS)}, got {self.level!r}.")
-        if self.split not in SPLITS:
-            raise ValueError(f"--env.split must be one of {list(SPLITS)}, got {self.split!r}.")
-        if self.depth_noise not in DEPTH_NOISE_NAMES:
-            raise ValueError(f"--env.depth_noise must be one of {list(DEPTH_NOISE_NAMES)}, got {self.depth_noise!r}.")
-        if self.camera_fault not in CAMERA_FAULTS:
-            raise ValueError(f"--env.camera_fault must be one of {list(CAMERA_FAULTS)}, got {self.camera_fault!r}.")
+        check_env_arguments("--env.", task=self.task, level=self.level, split=self.split,
+                            depth_noise=self.depth_noise, camera_fault=self.camera_fault)
         size = self.image_size
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(8,)),

@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_vgdp.constants import DEPTH_SUFFIX
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 
 INTRINSICS_INFO_KEY = "camera_intrinsics"
 EXTRINSICS_INFO_KEY = "camera_extrinsics"
-DEPTH_SUFFIX = "_depth"
 IMAGES_PREFIX = "observation.images."
 # Tolerance on R^T R - I: float32 storage and 6-digit JSON round trips stay far below it.
 ROTATION_TOLERANCE = 1e-4

@@ -19,6 +19,8 @@ import torch
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
 
+from lerobot_vgdp.constants import MAX_DEPTH_M, MIN_DEPTH_M
+
 DEPTH_UNITS = ("mm", "m")
 METRES_PER_UNIT = {"mm": 1e-3, "m": 1.0}
 MAX_DEPTH_MM = np.iinfo(np.uint16).max
@@ -123,8 +125,8 @@ class DepthToMetresStep(ObservationProcessorStep):
 
     depth_key: str = "observation.images.front_depth"
     depth_unit: str = "mm"
-    min_depth_m: float = 0.05
-    max_depth_m: float = 3.0
+    min_depth_m: float = MIN_DEPTH_M
+    max_depth_m: float = MAX_DEPTH_M
 
     def __post_init__(self):
         check_depth_unit_name(self.depth_unit)

@@ -10,6 +10,7 @@ import functools
 import fpsample
 import numpy as np
 
+from lerobot_vgdp.constants import MAX_DEPTH_M, MIN_DEPTH_M
 from lerobot_vgdp.geometry.camera import CameraIntrinsics
 
 # QuickFPS bucket height: h=7 is the measured sweet spot for ~10^4-10^5 points; a tree needs 2**h <= M points.
@@ -150,8 +151,8 @@ def depth_to_pointcloud(
     num_points: int,
     *,
     workspace_bounds: np.ndarray | None = None,
-    min_depth_m: float = 0.05,
-    max_depth_m: float = 3.0,
+    min_depth_m: float = MIN_DEPTH_M,
+    max_depth_m: float = MAX_DEPTH_M,
     rgb: np.ndarray | None = None,
     source: str = "depth",
 ) -> np.ndarray:

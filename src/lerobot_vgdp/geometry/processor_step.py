@@ -20,6 +20,7 @@ import torch
 from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry, TransitionKey
 
+from lerobot_vgdp.constants import MAX_DEPTH_M, MIN_DEPTH_M
 from lerobot_vgdp.geometry.cache import PointCloudCache, frame_digest
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, check_resolution, extrinsics_key, validate_extrinsics
 from lerobot_vgdp.geometry.depth import (
@@ -79,8 +80,8 @@ class DepthToPointCloudStep(ObservationProcessorStep):
     workspace_bounds: list[list[float]] | None = None
     num_points: int = 4096
     depth_unit: str = "mm"
-    min_depth_m: float = 0.05
-    max_depth_m: float = 3.0
+    min_depth_m: float = MIN_DEPTH_M
+    max_depth_m: float = MAX_DEPTH_M
     use_color: bool = False
     rgb_key: str | None = None
     output_key: str = "observation.pointcloud"

@@ -8,8 +8,8 @@ from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 
+from lerobot_vgdp.constants import DEPTH_SUFFIX, MAX_DEPTH_M, MIN_DEPTH_M
 from lerobot_vgdp.geometry.camera import (
-    DEPTH_SUFFIX,
     CameraIntrinsics,
     MissingCameraParamsError,
     check_resolution,
@@ -17,10 +17,6 @@ from lerobot_vgdp.geometry.camera import (
     feature_size,
     read_camera_params,
 )
-
-# Written by the point-cloud step of the preprocessor, read by the variants that use the cloud.
-POINTCLOUD_KEY = "observation.pointcloud"
-POINTCLOUD_VALID_KEY = "observation.pointcloud_is_valid"
 
 SCHEDULERS = ("DDPM", "DDIM")
 PREDICTION_TYPES = ("epsilon", "sample")
@@ -161,8 +157,8 @@ class VGDPConfig(PreTrainedConfig):
     workspace_bounds: list[list[float]] | None = None
     depth_unit: str = "mm"
     allow_depth_resize: bool = False
-    min_depth_m: float = 0.05
-    max_depth_m: float = 3.0
+    min_depth_m: float = MIN_DEPTH_M
+    max_depth_m: float = MAX_DEPTH_M
 
     down_dims: tuple[int, ...] = (256, 512, 1024)
     kernel_size: int = 5

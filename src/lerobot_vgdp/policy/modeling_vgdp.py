@@ -20,11 +20,12 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from safetensors import SafetensorError
 from torch import Tensor, nn
 
+from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
 from lerobot_vgdp.diffusion_head import DiffusionHead
 from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder
 from lerobot_vgdp.fusion import sample_modality_dropout
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
+from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
 from lerobot_vgdp.policy.training_rng import TrainingRandomness

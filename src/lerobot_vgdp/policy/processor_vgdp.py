@@ -21,9 +21,10 @@ from lerobot.processor import (
     make_policy_processor_pipelines,
 )
 
+from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
 from lerobot_vgdp.geometry.depth import DepthToMetresStep
 from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY, VGDPConfig
+from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.input_check import CheckInputShapesStep, expected_shapes
 
 

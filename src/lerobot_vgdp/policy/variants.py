@@ -12,10 +12,10 @@ from abc import abstractmethod
 import torch
 from torch import Tensor
 
+from lerobot_vgdp.constants import POINTCLOUD_KEY
 from lerobot_vgdp.encoders import ResNetImageEncoder
 from lerobot_vgdp.fusion import ComplementarityAwareFusion, EarlyFusion
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
-from lerobot_vgdp.policy.configuration_vgdp import POINTCLOUD_KEY
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder, register_variant
 
 EARLY_FUSION_RGB_TILE_DIM = 64

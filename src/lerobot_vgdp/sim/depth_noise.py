@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_vgdp.envs.configs import DEPTH_NOISE_NAMES, SPLITS
+from lerobot_vgdp.constants import check_env_arguments
 
 # Rec. 601 luma weights: the RGB intensity the dark-surface rule thresholds.
 LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114], dtype=np.float32) / 255.0
@@ -101,16 +101,9 @@ DEPTH_NOISE_PRESETS: dict[str, DepthNoise] = {
 }
 
 
-def check_depth_noise_name(name: str) -> None:
-    if name not in DEPTH_NOISE_NAMES:
-        raise ValueError(f"'depth_noise' must be one of {list(DEPTH_NOISE_NAMES)}, got {name!r}.")
-
-
 def sample_depth_noise(name: str, split: str, rng: np.random.Generator) -> tuple[DepthNoise | None, float]:
     """One episode's sensor: preset ``name`` scaled by a strength drawn from ``split``'s pool; (None, 0) = none."""
-    check_depth_noise_name(name)
-    if split not in SPLITS:
-        raise ValueError(f"Depth-noise 'split' must be one of {SPLITS}, got {split!r}.")
+    check_env_arguments(depth_noise=name, split=split)
     if name == "none":
         return None, 0.0
     pool = DEPTH_NOISE_STRENGTH_POOLS[split]
@@ -120,7 +113,7 @@ def sample_depth_noise(name: str, split: str, rng: np.random.Generator) -> tuple
 
 def depth_noise_info(name: str, split: str) -> dict[str, Any]:
     """What a dataset records of the depth noise it was generated with (its depth feature's ``info``)."""
-    check_depth_noise_name(name)
+    check_env_arguments(depth_noise=name, split=split)
     if name == "none":
         return {"name": "none"}
     return {"name": name, "split": split, "strength_pool": list(DEPTH_NOISE_STRENGTH_POOLS[split]),

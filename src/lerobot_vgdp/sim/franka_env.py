@@ -23,14 +23,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from lerobot_vgdp.envs.configs import CAMERA_FAULTS
+from lerobot_vgdp.constants import check_env_arguments
 from lerobot_vgdp.sim import franka_model
-from lerobot_vgdp.sim.depth_noise import apply_depth_noise, check_depth_noise_name, sample_depth_noise
+from lerobot_vgdp.sim.depth_noise import apply_depth_noise, sample_depth_noise
 from lerobot_vgdp.sim.expert import ScriptedExpert
 from lerobot_vgdp.sim.randomization import (
     TEXTURES,
     apply_variation,
-    check_level_and_split,
     sample_variation,
 )
 from lerobot_vgdp.sim.rendering import MujocoRgbdRenderer
@@ -89,11 +88,8 @@ class FrankaRGBDEnv(gym.Env):
                  fps: int = 10, episode_length: int | None = None, render_mode: str = "rgb_array",
                  render_images: bool = True, depth_noise: str = "none", camera_fault: str = "none",
                  video_size: int | None = None):
+        check_env_arguments(task=task, level=level, split=split, depth_noise=depth_noise, camera_fault=camera_fault)
         self.task = get_task(task)
-        check_level_and_split(level, split)
-        check_depth_noise_name(depth_noise)
-        if camera_fault not in CAMERA_FAULTS:
-            raise ValueError(f"'camera_fault' must be one of {list(CAMERA_FAULTS)}, got {camera_fault!r}.")
         for name, size in (("image_size", image_size), ("video_size", video_size)):
             if (size is not None or name == "image_size") and not (isinstance(size, int) and 16 <= size <= 1024):
                 raise ValueError(f"'{name}' must be an integer in [16, 1024], got {size!r}.")

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from lerobot_vgdp.envs.configs import LEVELS, SPLITS
 from lerobot_vgdp.sim.scene import (
     CAMERA_NAME,
     LIGHT_NAME,
@@ -89,13 +88,6 @@ class SceneVariation:
     camera: CameraPose
 
 
-def check_level_and_split(level: int, split: str) -> None:
-    if level not in LEVELS:
-        raise ValueError(f"Randomization 'level' must be one of {LEVELS}, got {level!r}.")
-    if split not in SPLITS:
-        raise ValueError(f"Randomization 'split' must be one of {SPLITS}, got {split!r}.")
-
-
 def _choice(rng: np.random.Generator, pool: tuple):
     return pool[rng.integers(len(pool))]
 
@@ -125,7 +117,6 @@ def sample_variation(level: int, split: str, colored: tuple[str, ...], rng: np.r
                      fixed_hues: dict[str, float] | None = None, hue_margin: float = 0.0) -> SceneVariation:
     """Draw one episode's scene; ``colored`` are the object/fixture names whose colour is randomized, except those
     of ``fixed_hues``, which keep that hue (others keep ``hue_margin`` away from it)."""
-    check_level_and_split(level, split)
     if level == 0:
         return SceneVariation(
             textures=dict(DEFAULT_TEXTURES), tints=dict.fromkeys(SURFACES, (1.0, 1.0, 1.0, 1.0)),

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from lerobot_vgdp.constants import TASK_NAMES, check_choice
 from lerobot_vgdp.sim.franka_model import GRIPPER_MAX_WIDTH, ROBOT_BODY_PREFIX
 from lerobot_vgdp.sim.scene import ButtonSpec, ContainerSpec, ObjectSpec
 
@@ -360,7 +361,10 @@ TASKS: dict[str, TaskDefinition] = {
 }
 
 
+if tuple(TASKS) != TASK_NAMES:  # the command-line tools check task names against the MuJoCo-free list
+    raise RuntimeError(f"sim/tasks.py defines {tuple(TASKS)}, lerobot_vgdp.constants.TASK_NAMES lists {TASK_NAMES}.")
+
+
 def get_task(name: str) -> TaskDefinition:
-    if name not in TASKS:
-        raise ValueError(f"Unknown task {name!r}; expected one of {sorted(TASKS)}.")
+    check_choice("task", name, TASK_NAMES)
     return TASKS[name]

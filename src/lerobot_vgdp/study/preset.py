@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.envs.configs import DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.constants import DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES
 
 # Presets that ship with the repository: <repo>/configs/study/<name>.json (this file is src/lerobot_vgdp/study/).
 PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "study"

@@ -27,7 +27,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from lerobot_vgdp.envs.configs import SPLITS, TASK_NAMES
+from lerobot_vgdp.constants import SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically, write_json_atomically
 from lerobot_vgdp.study.figures import write_plots
 from lerobot_vgdp.study.report_markdown import report_markdown

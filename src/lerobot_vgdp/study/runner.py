@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.envs.configs import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, log_tail, run_logged
 from lerobot_vgdp.study.provenance import hardware, project_commit

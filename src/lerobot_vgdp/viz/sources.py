@@ -22,7 +22,8 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot.utils.feature_utils import dataset_to_policy_features
 from torch.utils.data import default_collate
 
-from lerobot_vgdp.geometry.camera import DEPTH_SUFFIX, CameraIntrinsics, extrinsics_key
+from lerobot_vgdp.constants import DEPTH_SUFFIX
+from lerobot_vgdp.geometry.camera import CameraIntrinsics, extrinsics_key
 from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.offline import Checkpoint
