@@ -22,7 +22,8 @@ from pathlib import Path
 import policy_speed  # the sibling benchmark's tables
 import torch
 
-REPO = Path(__file__).resolve().parents[1]
+from lerobot_vgdp.configs import training_configs
+
 LOG_LINE = re.compile(r"step:(\S+) .*?updt_s:(\S+) data_s:(\S+)")
 # (paper-size run, --tiny run on a CPU)
 SIZES = {
@@ -58,10 +59,10 @@ def training_throughput(device: str, size: dict, work: Path, tiny: bool) -> None
         subprocess.run([str(bin_dir / "vgdp-generate-demos"), "--task=close_box", "--level=0",
                         f"--episodes={size['episodes']}", f"--image-size={size['image_size']}", f"--root={data}"],
                        check=True, capture_output=True)
-    print(f"\n## lerobot-train throughput, configs/vgdp_gpu.json on {device}, batch {size['batch_size']}", flush=True)
+    print(f"\n## lerobot-train throughput, vgdp_gpu config on {device}, batch {size['batch_size']}", flush=True)
     print("| workers | samples/s | data_s | updt_s |\n| --- | --- | --- | --- |")
     for workers in size["workers"]:
-        command = [str(bin_dir / "lerobot-train"), f"--config_path={REPO / 'configs' / 'vgdp_gpu.json'}",
+        command = [str(bin_dir / "lerobot-train"), f"--config_path={training_configs()['vgdp_gpu']}",
                    "--dataset.repo_id=local/gpu_readiness", f"--dataset.root={data}",
                    f"--output_dir={work / f'train_{workers}'}", f"--steps={size['steps']}",
                    f"--batch_size={size['batch_size']}", f"--num_workers={workers}", "--log_freq=1",

@@ -1,14 +1,15 @@
-"""Every shipped `configs/*.json` parses as a LeRobot training config with a valid VGDP policy."""
+"""Every shipped training config (`lerobot_vgdp/configs/*.json`) parses as a LeRobot training config with a valid
+VGDP policy."""
 
-from pathlib import Path
 
 import draccus
 import pytest
 from lerobot.configs.train import TrainPipelineConfig
 
+from lerobot_vgdp.configs import training_configs
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 
-CONFIGS = sorted((Path(__file__).parents[1] / "configs").glob("*.json"))
+CONFIGS = sorted(training_configs().values())
 
 
 def test_configs_exist_for_vgdp_and_each_baseline():

@@ -7,10 +7,10 @@ import torch
 from policy_helpers import IDENTITY, RGB_KEY, mean_training_stats, online_frame, small_config, training_batch
 
 from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
-from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
-from lerobot_vgdp.fusion import ComplementarityAwareFusion, sample_modality_dropout
 from lerobot_vgdp.geometry.camera import MissingCameraParamsError
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
+from lerobot_vgdp.policy.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
+from lerobot_vgdp.policy.fusion import ComplementarityAwareFusion, sample_modality_dropout
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
 # The paper's Table II encoders and Table V ablations, as config switches on one head.

@@ -4,8 +4,8 @@ import pytest
 import torch
 from policy_helpers import mean_training_stats, small_config, training_batch
 
-from lerobot_vgdp.encoders import StateEncoder
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
+from lerobot_vgdp.policy.encoders import StateEncoder
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 from lerobot_vgdp.policy.reliance import measure_reliance, removal_method
 from lerobot_vgdp.study.report import paper_row

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_vgdp.study.preset import PRESET_DIR, PresetError, load_preset
+from lerobot_vgdp.configs import PRESET_DIR
+from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.training_log import START_MARKER, TrainingLogError, loss_curve, training_attempts
 
 SMOKE_RESULTS = ["train.json", "iid/eval_info.json", "ood/eval_info.json", "reliance.json"]

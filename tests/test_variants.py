@@ -10,11 +10,11 @@ from torch import nn
 
 from lerobot_vgdp.constants import POINTCLOUD_KEY
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy, model_card_section
-from lerobot_vgdp.policy.observation_encoder import ObservationEncoder, register_variant, registered_encoders
+from lerobot_vgdp.policy.observation_encoder import ObservationEncoder, register_encoder, registered_encoders
 from lerobot_vgdp.policy.processor_vgdp import make_vgdp_pre_post_processors
 
 
-@register_variant("test_centroid")
+@register_encoder("test_centroid")
 class CentroidEncoder(ObservationEncoder):
     """A toy geometric baseline: the centroid and spread of the point cloud through an MLP."""
 

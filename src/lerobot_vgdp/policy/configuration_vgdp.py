@@ -192,7 +192,7 @@ class VGDPConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        variant_class(self.encoder, self.fusion)  # raises naming the registered encoders and fusions
+        _ = self.encoder_class  # raises naming the registered encoders and fusions
         _check_choice("inference_scheduler", self.inference_scheduler, SCHEDULERS)
         _check_choice("prediction_type", self.prediction_type, PREDICTION_TYPES)
         _check_choice("depth_unit", self.depth_unit, ("mm", "m"))
@@ -221,22 +221,25 @@ class VGDPConfig(PreTrainedConfig):
 
     # ------------------------------------------------------------------ modalities
     @property
-    def variant(self) -> type:
-        """The observation encoder class of ``encoder`` / ``fusion`` (``policy/variants.py``)."""
-        return variant_class(self.encoder, self.fusion)
+    def encoder_class(self) -> type:
+        """The observation-encoder class of ``encoder`` / ``fusion`` (``policy/variants.py``); imported on first use,
+        since it holds the network code, which the study tools (reading configs only) must not load."""
+        from lerobot_vgdp.policy.observation_encoder import encoder_class
+
+        return encoder_class(self.encoder, self.fusion)
 
     @property
     def uses_rgb(self) -> bool:
-        return "rgb" in self.variant.modalities
+        return "rgb" in self.encoder_class.modalities
 
     @property
     def uses_pointcloud(self) -> bool:
-        return "pointcloud" in self.variant.modalities
+        return "pointcloud" in self.encoder_class.modalities
 
     @property
     def uses_depth(self) -> bool:
         """The raw depth image (RGB-D) or the cloud made from it."""
-        return bool({"depth", "pointcloud"} & self.variant.modalities)
+        return bool({"depth", "pointcloud"} & self.encoder_class.modalities)
 
     @property
     def rgb_key(self) -> str:
@@ -336,18 +339,6 @@ class VGDPConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
-
-
-def variant_class(encoder: str, fusion: str) -> type:
-    """The observation-encoder class of ``encoder`` / ``fusion`` (``policy/variants.py``).
-
-    Imported on first use: the classes hold the network code, which the plugin import and the study tools
-    (which only read configs) must not load.
-    """
-    from lerobot_vgdp.policy import variants  # noqa: F401  (registers the shipped variants)
-    from lerobot_vgdp.policy.observation_encoder import variant_class as registered_variant
-
-    return registered_variant(encoder, fusion)
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:

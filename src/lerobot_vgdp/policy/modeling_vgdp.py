@@ -21,11 +21,11 @@ from safetensors import SafetensorError
 from torch import Tensor, nn
 
 from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
-from lerobot_vgdp.diffusion_head import DiffusionHead
-from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder
-from lerobot_vgdp.fusion import sample_modality_dropout
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
+from lerobot_vgdp.policy.diffusion_head import DiffusionHead
+from lerobot_vgdp.policy.encoders import DP3PointEncoder, ResNetImageEncoder
+from lerobot_vgdp.policy.fusion import sample_modality_dropout
 from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
 from lerobot_vgdp.policy.training_rng import TrainingRandomness
@@ -34,7 +34,7 @@ RGB_VALID_KEY = "vgdp.rgb_is_valid"
 
 
 def model_card_section(config: VGDPConfig) -> str:
-    variant = config.variant.describe(config)
+    variant = config.encoder_class.describe(config)
     inputs = [f"`{config.rgb_key}` (RGB)"] if config.uses_rgb else []
     if config.uses_depth:
         inputs.append(f"`{config.resolved_depth_key}` (depth of the same camera, {config.depth_unit})")
@@ -60,13 +60,19 @@ class VGDPModel(nn.Module):
 
     def __init__(self, config: VGDPConfig):
         super().__init__()
-        self.observation_encoder: ObservationEncoder = config.variant(config)
+        self.observation_encoder: ObservationEncoder = config.encoder_class(config)
         self.head = DiffusionHead(config, global_cond_dim=self.observation_encoder.feature_dim * config.n_obs_steps)
 
     def compile_heavy_modules(self, mode: str) -> None:
-        """``torch.compile`` in place (``nn.Module.compile``: state-dict keys unchanged) the UNet and the encoders."""
-        encoders = (ResNetImageEncoder, DP3PointEncoder)
-        for module in (self.head.unet, *(m for m in self.observation_encoder.modules() if isinstance(m, encoders))):
+        """``torch.compile`` in place (``nn.Module.compile``: state-dict keys unchanged) the UNet, the ResNet
+        backbones (their crops stay eager) and the point encoders."""
+        modules = [self.head.unet]
+        for module in self.observation_encoder.modules():
+            if isinstance(module, ResNetImageEncoder):
+                modules.append(module.backbone)
+            elif isinstance(module, DP3PointEncoder):
+                modules.append(module)
+        for module in modules:
             module.compile(mode=mode)
 
 
@@ -196,7 +202,7 @@ class VGDPPolicy(PreTrainedPolicy):
     # ------------------------------------------------------------------ inference
     def reset(self):
         """Clears the observation and action queues; call on every env reset."""
-        modalities = self.config.variant.modalities
+        modalities = self.config.encoder_class.modalities
         keys = [OBS_STATE]
         if "rgb" in modalities:
             keys += [self.config.rgb_key, RGB_VALID_KEY]

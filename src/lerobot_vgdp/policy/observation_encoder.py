@@ -9,7 +9,7 @@ Everything that differs between variants lives in its class, which declares what
 - :meth:`encode_branches` / :meth:`fuse`: how a window becomes the condition;
 - :meth:`check_usable`: what it does when a branch is missing or invalid at inference.
 
-The policy and its processors only ask the variant. A variant registers with :func:`register_variant` under its
+The policy and its processors only ask the variant. A variant registers with :func:`register_encoder` under its
 ``encoder`` name (and, for VGDP's fusion ablations, its ``fusion`` name); ``VGDPConfig.encoder`` / ``fusion``
 select it. Adding one is one class and its registration (see ``policy/variants.py`` and ``tests``).
 Module attribute names (``state_encoder``, ``image_encoder``, ``point_encoder``, ``fusion``) are part of the
@@ -23,13 +23,13 @@ import torch
 from lerobot.utils.constants import OBS_STATE
 from torch import Tensor, nn
 
-from lerobot_vgdp.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
+from lerobot_vgdp.policy.encoders import DP3PointEncoder, ResNetImageEncoder, StateEncoder
 
 _REGISTRY: dict[tuple[str, str | None], type["ObservationEncoder"]] = {}
 
 
-def register_variant(encoder: str, fusion: str | None = None):
+def register_encoder(encoder: str, fusion: str | None = None):
     """Class decorator: ``VGDPConfig(encoder=encoder[, fusion=fusion])`` builds this observation encoder."""
 
     def register(cls: type["ObservationEncoder"]) -> type["ObservationEncoder"]:
@@ -53,8 +53,10 @@ def registered_fusions(encoder: str | None = None) -> list[str]:
     return sorted({fusion for name, fusion in _REGISTRY if encoder in (None, name) and fusion is not None})
 
 
-def variant_class(encoder: str, fusion: str) -> type["ObservationEncoder"]:
+def encoder_class(encoder: str, fusion: str) -> type["ObservationEncoder"]:
     """The class of ``encoder`` (VGDP: of its ``fusion``); a ValueError names the registered choices."""
+    from lerobot_vgdp.policy import variants  # noqa: F401  (registers the shipped encoders)
+
     if fusion not in registered_fusions():
         raise ValueError(f"`fusion` must be one of {registered_fusions()}; got {fusion!r}.")
     cls = _REGISTRY.get((encoder, fusion)) or _REGISTRY.get((encoder, None))

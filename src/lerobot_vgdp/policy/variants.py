@@ -13,10 +13,10 @@ import torch
 from torch import Tensor
 
 from lerobot_vgdp.constants import POINTCLOUD_KEY
-from lerobot_vgdp.encoders import ResNetImageEncoder
-from lerobot_vgdp.fusion import ComplementarityAwareFusion, EarlyFusion
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
-from lerobot_vgdp.policy.observation_encoder import ObservationEncoder, register_variant
+from lerobot_vgdp.policy.encoders import ResNetImageEncoder
+from lerobot_vgdp.policy.fusion import ComplementarityAwareFusion, EarlyFusion
+from lerobot_vgdp.policy.observation_encoder import ObservationEncoder, register_encoder
 
 EARLY_FUSION_RGB_TILE_DIM = 64
 
@@ -25,8 +25,8 @@ def _dropout_text(config) -> str:
     return f"p={config.modality_dropout_p}" if config.modality_dropout else "off"
 
 
-@register_variant("vgdp", fusion="cross_attention")
-@register_variant("vgdp", fusion="concat")
+@register_encoder("vgdp", fusion="cross_attention")
+@register_encoder("vgdp", fusion="concat")
 class FusedEncoder(ObservationEncoder):
     """VGDP: the ResNet-18 and DP3 features projected into a shared space and fused (cross-attention or concat)."""
 
@@ -70,7 +70,7 @@ class FusedEncoder(ObservationEncoder):
         return [name for name, absent in (("rgb", rgb_absent), ("geometry", geometry_absent)) if absent.any()]
 
 
-@register_variant("vgdp", fusion="early")
+@register_encoder("vgdp", fusion="early")
 class EarlyFusedEncoder(ObservationEncoder):
     """"Attention → early fusion": the projected RGB feature rides on every point through one DP3 stream."""
 
@@ -127,7 +127,7 @@ class _SingleStreamEncoder(ObservationEncoder):
         """The error when the one branch is missing: names the key and what the baseline needs."""
 
 
-@register_variant("rgb")
+@register_encoder("rgb")
 class RGBEncoder(_SingleStreamEncoder):
     """Diffusion Policy's RGB-only ResNet-18 (DP)."""
 
@@ -152,7 +152,7 @@ class RGBEncoder(_SingleStreamEncoder):
         return f"encoder={self.config.encoder!r} needs a valid `{self.config.rgb_key}` image in every frame."
 
 
-@register_variant("rgbd")
+@register_encoder("rgbd")
 class RGBDEncoder(RGBEncoder):
     """A 4-channel ResNet-18 on RGB + depth (depth in metres scaled by ``max_depth_m`` into [0, 1])."""
 
@@ -169,7 +169,7 @@ class RGBDEncoder(RGBEncoder):
         return {"rgb": self.encode_images(images)}
 
 
-@register_variant("pointcloud")
+@register_encoder("pointcloud")
 class PointCloudEncoder(_SingleStreamEncoder):
     """DP3's point-cloud-only encoder."""
 

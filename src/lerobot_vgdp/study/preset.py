@@ -1,9 +1,10 @@
-"""Study presets: the paper's §IV protocol as one JSON file (``configs/study/<name>.json``).
+"""Study presets: the paper's §IV protocol as one JSON file (``lerobot_vgdp/configs/study/<name>.json`` ships).
 
 A preset names the tasks, levels and splits, how many demonstrations each task × level gets, the policy variants
-(each a ``lerobot-train --config_path`` file from ``configs/`` plus optional extra arguments), the training budget
-shared by every variant (steps, batch size, seed, extra ``lerobot-train`` arguments), the evaluation (episodes per
-split, seed) and the modality-reliance diagnostic. Paths inside a preset are relative to the preset file.
+(each a ``lerobot-train --config_path`` file, the shipped ones in ``lerobot_vgdp/configs/``, plus optional extra
+arguments), the training budget shared by every variant (steps, batch size, seed, extra ``lerobot-train``
+arguments), the evaluation (episodes per split, seed) and the modality-reliance diagnostic. Paths inside a preset are
+relative to the preset file.
 
     {"name": "cpu", "tasks": ["close_box"], "levels": [0, 2], "splits": ["iid", "ood"],
      "demos": {"episodes": 40, "image_size": 64, "seed": 0},
@@ -30,10 +31,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from lerobot_vgdp.configs import PRESET_DIR
 from lerobot_vgdp.constants import DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES
-
-# Presets that ship with the repository: <repo>/configs/study/<name>.json (this file is src/lerobot_vgdp/study/).
-PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "study"
 
 
 class PresetError(ValueError):
@@ -217,7 +216,7 @@ class StudyPreset:
 
 
 def preset_path(name_or_path: str | Path) -> Path:
-    """A preset file: an existing path, or ``configs/study/<name>.json`` of the repository."""
+    """A preset file: an existing path, or a shipped preset's name (``vgdp-configs list``)."""
     path = Path(name_or_path)
     if path.suffix == ".json" or path.exists():
         if not path.is_file():

@@ -2,7 +2,6 @@
 
 import torch
 import torchvision
-from lerobot.policies.diffusion.modeling_diffusion import _replace_submodules
 from torch import Tensor, nn
 
 
@@ -38,11 +37,7 @@ class ResNetImageEncoder(nn.Module):
             resnet.conv1 = _widen_first_conv(resnet.conv1, in_channels)
         resnet.fc = nn.Identity()
         if use_group_norm and pretrained_weights is None:
-            resnet = _replace_submodules(
-                root_module=resnet,
-                predicate=lambda m: isinstance(m, nn.BatchNorm2d),
-                func=lambda m: nn.GroupNorm(num_groups=m.num_features // 16, num_channels=m.num_features),
-            )
+            _batch_norms_to_group_norms(resnet)
         self.backbone = resnet
         crop = tuple(max(1, int(round(s * crop_ratio))) for s in image_shape)
         self.crop = None if crop_ratio >= 1.0 else crop
@@ -51,9 +46,24 @@ class ResNetImageEncoder(nn.Module):
 
     def forward(self, images: Tensor) -> Tensor:
         """(B, C, H, W) → (B, 512)."""
-        if self.crop is not None:
-            images = self.random_crop(images) if self.training else self.center_crop(images)
-        return self.backbone(images)
+        return self.backbone(self.cropped(images))
+
+    def cropped(self, images: Tensor) -> Tensor:
+        """The random (training) or centre (eval) crop. Kept apart from ``backbone``, which ``compile_model``
+        compiles: the random crop's offsets are drawn on the host (torchvision's ``.item()``), a graph break."""
+        if self.crop is None:
+            return images
+        return self.random_crop(images) if self.training else self.center_crop(images)
+
+
+def _batch_norms_to_group_norms(module: nn.Module) -> None:
+    """Replaces every BatchNorm2d below ``module`` by a GroupNorm of 16 channels per group, in place (the same
+    replacement LeRobot's and Diffusion Policy's ResNets make; module names, hence state-dict keys, stay)."""
+    for name, child in module.named_children():
+        if isinstance(child, nn.BatchNorm2d):
+            setattr(module, name, nn.GroupNorm(num_groups=child.num_features // 16, num_channels=child.num_features))
+        else:
+            _batch_norms_to_group_norms(child)
 
 
 def _widen_first_conv(conv: nn.Conv2d, in_channels: int) -> nn.Conv2d:

@@ -22,7 +22,7 @@ Choices the paper leaves open, and what is done here:
 import torch
 from torch import Tensor, nn
 
-from lerobot_vgdp.encoders import DP3PointEncoder
+from lerobot_vgdp.policy.encoders import DP3PointEncoder
 
 
 def sample_modality_dropout(batch_size: int, p: float, device: torch.device) -> tuple[Tensor, Tensor]:
