@@ -15,10 +15,13 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:  # set before torch is imported, a
 
 import pytest  # noqa: E402
 
+import lerobot_policy_vgdp  # noqa: E402, F401  (registers VGDP with LeRobot, as LeRobot's own commands do)
+
 
 @pytest.fixture(autouse=True)
 def _isolated_caches(tmp_path_factory, monkeypatch):
     """Point-cloud cache and LeRobot calibration dir live in a per-session temp dir, never in ~/.cache."""
     root = tmp_path_factory.getbasetemp()
     monkeypatch.setenv("VGDP_CACHE_DIR", str(root / "vgdp_cache"))
+    monkeypatch.setenv("VGDP_FRAME_CACHE_DIR", str(root / "vgdp_frame_cache"))
     monkeypatch.setenv("HF_LEROBOT_CALIBRATION", str(root / "calibration"))

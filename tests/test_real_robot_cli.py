@@ -1,6 +1,6 @@
 """Stock lerobot-teleoperate / -record / -replay / -train / -rollout on the Franka MuJoCo backend + a simulated GELLO.
 
-The GELLO is a Dynamixel chain simulated on a pty created by this test process (Protocol 2.0 packets on a
+The GELLO is a Dynamixel chain simulated on a pty created by this test process (PresetStudy 2.0 packets on a
 serial line); the subprocess opens it by path with ``--teleop.port=/dev/pts/N``, through LeRobot's own bus.
 No ``--*.discover_packages_path`` flag anywhere: LeRobot imports ``lerobot_policy_vgdp`` by itself, which
 registers ``franka``, ``gello`` and the ``*_rgbd`` cameras. What reached the arm is read back from the

@@ -11,8 +11,9 @@ import pytest
 
 from lerobot_vgdp.cli.study import main
 from lerobot_vgdp.study import CellResult, StudyCellError, StudyConfig, build_report, load_results, run_study
+from lerobot_vgdp.study.layout import cell_dir
 from lerobot_vgdp.study.readme import BEGIN, END
-from lerobot_vgdp.study.report import cell_dir, relative_dispersion, report_markdown
+from lerobot_vgdp.study.report import relative_dispersion, report_markdown
 
 # Stands in for lerobot-eval: logs each launch, then writes eval_info.json with the success of a table, or fails
 # (exit 1) for a cell the table lacks, as a crashed evaluation would.

@@ -6,14 +6,15 @@ import json
 import pytest
 from test_study_protocol import write_study
 
-from lerobot_vgdp.study import protocol as protocol_module
+from lerobot_vgdp.study import demonstrations as demonstrations_module
 from lerobot_vgdp.study.preset import PresetError, load_preset
-from lerobot_vgdp.study.protocol import Protocol, Run
+from lerobot_vgdp.study.preset_study import PresetStudy, Run
 from lerobot_vgdp.study.report import load_results, load_runs
 
 
-def make_protocol(tmp_path, **changes) -> Protocol:
-    return Protocol(load_preset(write_study(tmp_path, **changes)), tmp_path / "results", tmp_path / "work", threads=1)
+def make_protocol(tmp_path, **changes) -> PresetStudy:
+    preset = load_preset(write_study(tmp_path, **changes))
+    return PresetStudy(preset, tmp_path / "results", tmp_path / "work", threads=1)
 
 
 def test_depth_noise_multiplies_the_runs_and_is_absent_from_a_noise_free_study_record(tmp_path):
@@ -39,8 +40,8 @@ def test_noise_free_layout_and_commands_are_unchanged_and_noisy_runs_get_one_mor
     assert protocol.result_dir(plain) == tmp_path / "results" / "runs" / "vgdp" / "close_box" / "level0"
     assert protocol.result_dir(noisy) == protocol.result_dir(plain) / "depth_noise-realsense"
     assert protocol.run_work_dir(noisy) == tmp_path / "work/runs/vgdp/close_box/level0/depth_noise-realsense"
-    assert protocol.demos_dir("close_box", 0, "train") == tmp_path / "work/demos/close_box/level0/train"
-    assert protocol.demos_dir("close_box", 0, "train", "realsense") == (
+    assert protocol.demos.path("close_box", 0, "train") == tmp_path / "work/demos/close_box/level0/train"
+    assert protocol.demos.path("close_box", 0, "train", "realsense") == (
         tmp_path / "work/demos/close_box/level0/depth_noise-realsense/train")
     assert protocol.expected_results(noisy)[1] == protocol.result_dir(noisy) / "iid" / "eval_info.json"
     dataset = tmp_path / "dataset"
@@ -55,10 +56,10 @@ def test_noise_free_layout_and_commands_are_unchanged_and_noisy_runs_get_one_mor
 def test_noisy_demonstrations_are_generated_with_the_noise(tmp_path, monkeypatch):
     protocol = make_protocol(tmp_path, depth_noise=["realsense"])
     commands = []
-    monkeypatch.setattr(protocol_module, "run_logged", lambda command, *args, **kwargs: commands.append(command))
-    root = protocol.ensure_demos("close_box", 0, "train", "realsense")
-    protocol.ensure_demos("close_box", 0, "heldout")
-    assert root == protocol.demos_dir("close_box", 0, "train", "realsense")
+    monkeypatch.setattr(demonstrations_module, "run_logged", lambda command, *args, **kwargs: commands.append(command))
+    root = protocol.demos.ensure("close_box", 0, "train", "realsense")
+    protocol.demos.ensure("close_box", 0, "heldout")
+    assert root == protocol.demos.path("close_box", 0, "train", "realsense")
     assert "--depth-noise=realsense" in commands[0] and f"--root={root}" in commands[0]
     assert not [arg for arg in commands[1] if "noise" in arg]
 

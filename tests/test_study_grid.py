@@ -5,12 +5,13 @@ import pytest
 from test_study_protocol import write_study
 
 from lerobot_vgdp.study.preset import PresetError, Run, load_preset
-from lerobot_vgdp.study.protocol import Protocol
+from lerobot_vgdp.study.preset_study import PresetStudy
 from lerobot_vgdp.study.training_log import kept_wall_time
 
 
-def make_protocol(tmp_path, **changes) -> Protocol:
-    return Protocol(load_preset(write_study(tmp_path, **changes)), tmp_path / "results", tmp_path / "work", threads=1)
+def make_protocol(tmp_path, **changes) -> PresetStudy:
+    preset = load_preset(write_study(tmp_path, **changes))
+    return PresetStudy(preset, tmp_path / "results", tmp_path / "work", threads=1)
 
 
 def test_seeds_multiply_the_runs_and_only_other_seeds_get_a_folder_of_their_own(tmp_path):

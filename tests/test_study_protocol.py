@@ -209,9 +209,9 @@ def write_finished_checkpoint(protocol, run, run_id: str) -> None:
 
 
 def test_partial_results_are_kept_only_with_the_checkpoint_of_the_training_that_made_them(tmp_path):
-    from lerobot_vgdp.study.protocol import Protocol
+    from lerobot_vgdp.study.preset_study import PresetStudy
 
-    protocol = Protocol(load_preset(write_study(tmp_path)), tmp_path / "results", tmp_path / "work", threads=1)
+    protocol = PresetStudy(load_preset(write_study(tmp_path)), tmp_path / "results", tmp_path / "work", threads=1)
     run = protocol.runs()[0]
     partial = SMOKE_RESULTS[:2]  # trained and evaluated on one split; the other split and the reliance missing
     write_results(protocol, run, partial, "old")
@@ -232,13 +232,13 @@ def test_partial_results_are_kept_only_with_the_checkpoint_of_the_training_that_
 
 
 def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
-    from lerobot_vgdp.study.protocol import Protocol
+    from lerobot_vgdp.study.preset_study import PresetStudy
 
     output = tmp_path / "results"
-    Protocol(load_preset(write_study(tmp_path)), output, tmp_path / "work", threads=1)._check_study_file()
+    PresetStudy(load_preset(write_study(tmp_path)), output, tmp_path / "work", threads=1)._check_study_file()
     changed = load_preset(write_study(tmp_path, train__steps=5))
     with pytest.raises(ValueError, match=r"different study \(changed: \['train'\]\)"):
-        Protocol(changed, output, tmp_path / "work", threads=1)._check_study_file()
+        PresetStudy(changed, output, tmp_path / "work", threads=1)._check_study_file()
     edited_config = tmp_path / "configs" / "vgdp_cpu.json"  # same name, other content
     edited_config.parent.mkdir()
     edited_config.write_text(json.dumps({**json.loads((PRESET_DIR / "../vgdp_cpu.json").read_text()), "steps": 1}))
@@ -246,7 +246,7 @@ def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
     policies = {"vgdp": {"config": str(edited_config)}, "dp3": {"config": dp3}}
     edited = load_preset(write_study(tmp_path, policies=policies))
     with pytest.raises(ValueError, match=r"changed: \['policies'\]"):
-        Protocol(edited, output, tmp_path / "work", threads=1)._check_study_file()
+        PresetStudy(edited, output, tmp_path / "work", threads=1)._check_study_file()
 
 
 HOLD_THE_LOCK = """

@@ -6,7 +6,7 @@ runs a whole preset (``configs/study/<name>.json`` or a path, see :mod:`lerobot_
 demonstrations of each task × level, one ``lerobot-train`` per policy variant on them, ``lerobot-eval`` of each
 checkpoint on the level's IID and OOD scenes and the modality-reliance diagnostic, then the report. Small results go
 to ``--output-dir`` (default ``results/<preset>``, meant to be committed), datasets and checkpoints to
-``--work-dir``. Rerunning the command resumes: see :mod:`lerobot_vgdp.study.protocol`.
+``--work-dir``. Rerunning the command resumes: see :mod:`lerobot_vgdp.study.preset_study`.
 
 Given checkpoints instead of a preset, it only evaluates:
 
@@ -29,21 +29,20 @@ import shlex
 from pathlib import Path
 
 from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
-from lerobot_vgdp.study.preset import PresetError, load_preset
+from lerobot_vgdp.study.checkpoint_study import StudyCellError, StudyConfig, run_study
+from lerobot_vgdp.study.layout import RUNS_DIR, STUDY_FILE
+from lerobot_vgdp.study.preset import PresetError, StudyPreset, load_preset
+from lerobot_vgdp.study.preset_study import PresetStudy, eval_result
 from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
-from lerobot_vgdp.study.protocol import STUDY_FILE, Protocol
 from lerobot_vgdp.study.provenance import project_commit
 from lerobot_vgdp.study.readme import readme_section, update_readme
 from lerobot_vgdp.study.report import (
-    EVAL_INFO,
     build_report,
-    cell_dir,
     load_results,
     load_runs,
     report_markdown,
     write_report,
 )
-from lerobot_vgdp.study.runner import StudyCellError, StudyConfig, run_study
 
 
 def parse_policy(text: str) -> tuple[str, str]:
@@ -111,28 +110,26 @@ def _study_record(output_dir: Path) -> dict | None:
     return json.loads(study.read_text()) if study.is_file() else None
 
 
-def _pending_cells(output_dir: Path, study: dict | None) -> list[str]:
-    """The preset's cells (policy, task, level, split, depth noise) without an ``eval_info.json`` yet."""
-    if study is None:
+def _pending_cells(output_dir: Path, preset: StudyPreset | None) -> list[str]:
+    """The preset's cells (run and split) without an ``eval_info.json`` in ``output_dir`` yet."""
+    if preset is None:
         return []
-    return [f"{policy}{'' if noise == 'none' else '+' + noise} {task} L{level} {split}"
-            for noise in study.get("depth_noise", ["none"]) for task in study["tasks"] for level in study["levels"]
-            for policy in study["policies"] for split in study["splits"]
-            if not (cell_dir(output_dir / "runs", policy, task, level, split, noise) / EVAL_INFO).is_file()]
+    return [f"{run} {split}" for run in preset.runs() for split in preset.splits
+            if not eval_result(output_dir, preset, run, split).is_file()]
 
 
-def _report(output_dir: Path, readme: Path | None = None, preset_name: str | None = None) -> None:
+def _report(output_dir: Path, readme: Path | None = None, preset: StudyPreset | None = None) -> None:
     """Rebuilds the report of every finished cell under ``output_dir/runs``, prints it, and updates ``readme``."""
-    runs = load_runs(output_dir / "runs")
-    report = build_report(load_results(output_dir / "runs"), runs)
+    runs = load_runs(output_dir / RUNS_DIR)
+    report = build_report(load_results(output_dir / RUNS_DIR), runs)
     written = write_report(output_dir, report, runs)
     print(report_markdown(report))
     if readme is not None:
         shown_dir = os.path.relpath(output_dir.resolve(), readme.resolve().parent)
         try:
             study = _study_record(output_dir)
-            name = preset_name or (study["name"] if study else output_dir.name)
-            section = readme_section(report, name, shown_dir, output_dir, _pending_cells(output_dir, study))
+            name = preset.name if preset else (study["name"] if study else output_dir.name)
+            section = readme_section(report, name, shown_dir, output_dir, _pending_cells(output_dir, preset))
             update_readme(readme, section)
         except (OSError, ValueError) as error:
             raise SystemExit(f"--readme {readme}: {error}") from error
@@ -158,14 +155,14 @@ def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
                      "that others can check out. Commit first (or pass --allow-dirty to record them as dirty).")
     output_dir = args.output_dir or Path("results") / preset.name
     work_dir = args.work_dir or Path("outputs") / "study" / preset.name
-    protocol = Protocol(preset, output_dir, work_dir, args.threads)
+    protocol = PresetStudy(preset, output_dir, work_dir, args.threads)
     try:
         protocol.run()
     except StudyStepError as error:
         raise SystemExit(f"{error}\nRerun the same command to resume: finished stages are kept.") from error
     except (ValueError, StudyInUseError) as error:  # results of another study in --output-dir, or a busy --work-dir
         raise SystemExit(str(error)) from error
-    _report(output_dir, args.readme, preset.name)
+    _report(output_dir, args.readme, preset)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -181,9 +178,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.report_only:
         if args.policy:
             parser.error("--report-only reads finished cells; it takes no --policy.")
-        if not load_results(args.output_dir / "runs"):
+        if not load_results(args.output_dir / RUNS_DIR):
             parser.error(f"--output-dir {args.output_dir} holds no finished cell (runs/*/*/level*/*/eval_info.json).")
-        _report(args.output_dir, args.readme)
+        _report(args.output_dir, args.readme, load_preset(args.preset) if args.preset else None)
         return
     config = _config(parser, args)
     try:

@@ -1,11 +1,12 @@
 """The robustness study of the paper's §IV: policies × tasks × randomization levels × IID/OOD splits.
 
-:mod:`~lerobot_vgdp.study.runner` runs ``lerobot-eval`` once per cell (resumable), and
+:mod:`~lerobot_vgdp.study.checkpoint_study` runs ``lerobot-eval`` once per cell (resumable), and
 :mod:`~lerobot_vgdp.study.report` turns the cells' ``eval_info.json`` files into the success tables, the IID-OOD gap
 and the relative dispersions of paper Table I. Neither imports the policy or the simulator: they run CLIs and read
 JSON. Command line: ``vgdp-study`` (:mod:`lerobot_vgdp.cli.study`).
 """
 
+from lerobot_vgdp.study.checkpoint_study import Cell, StudyCellError, StudyConfig, run_study
 from lerobot_vgdp.study.report import (
     CellResult,
     RunRecord,
@@ -16,7 +17,6 @@ from lerobot_vgdp.study.report import (
     write_report,
 )
 from lerobot_vgdp.study.report_markdown import report_markdown
-from lerobot_vgdp.study.runner import Cell, StudyCellError, StudyConfig, run_study
 
 __all__ = [
     "Cell",

@@ -14,11 +14,12 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from lerobot_vgdp.study.layout import LOCK_FILE
+
 # LP_NUM_THREADS: Mesa llvmpipe, the CPU renderer behind headless MuJoCo (EGL).
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "LP_NUM_THREADS")
 # Lines of a failed run's log quoted in the error.
 LOG_TAIL_LINES = 25
-LOCK_FILE = ".vgdp-study.lock"
 
 
 class StudyStepError(RuntimeError):

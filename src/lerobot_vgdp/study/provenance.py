@@ -76,3 +76,9 @@ def project_commit() -> str:
     dirty = subprocess.run(["git", "-C", str(REPOSITORY), "status", "--porcelain", "--untracked-files=no"],
                            capture_output=True, text=True).stdout.strip()
     return head.stdout.strip() + ("+dirty" if dirty else "")
+
+
+def measurement_record(command: list[str], wall_s: float, threads: int | None) -> dict[str, object]:
+    """What every measured result of a study records beside its numbers: the command, its wall time, the machine
+    with its package versions, and the project commit."""
+    return {"command": command, "wall_s": round(wall_s, 1), "hardware": hardware(threads), "commit": project_commit()}

@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically
+from lerobot_vgdp.study.layout import EVAL_INFO, RUNS_DIR, cell_dir
 from lerobot_vgdp.study.provenance import hardware_summary
 from lerobot_vgdp.study.report_markdown import (
     condition_scale_table,
@@ -107,8 +108,9 @@ def _setup_lines(report: dict, preset: str, output_dir: str) -> list[str]:
 def _eval_command(report_dir: Path, report: dict) -> list[str]:
     """The ``lerobot-eval`` line of one cell, with the machine's checkpoint path replaced by a placeholder."""
     for cell in report["cells"]:
-        info = report_dir / "runs" / cell["policy"] / cell["task"] / f"level{cell['level']}" / cell["split"]
-        path = info / "eval_info.json"
+        policy, _, noise = cell["policy"].partition("+")
+        path = cell_dir(report_dir / RUNS_DIR, policy, cell["task"], cell["level"], cell["split"], noise or "none")
+        path = path / EVAL_INFO
         if not path.is_file():
             continue
         command = json.loads(path.read_text()).get("vgdp_study", {}).get("command")

@@ -29,20 +29,21 @@ from pathlib import Path
 
 from lerobot_vgdp.constants import SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically, write_json_atomically
+from lerobot_vgdp.study.comparisons import pairwise_tests, pool_seeds
 from lerobot_vgdp.study.figures import write_plots
+from lerobot_vgdp.study.layout import (
+    EVAL_INFO,
+    RELIANCE_BY_STEP_DIR,
+    RELIANCE_RESULT,
+    REPORT_JSON,
+    REPORT_MD,
+    TRAIN_RESULT,
+    all_run_dirs,
+    parse_run_dir,
+)
 from lerobot_vgdp.study.report_markdown import report_markdown
 
-EVAL_INFO = "eval_info.json"
-# A run with depth noise keeps its results one folder below its noise-free twin: level<L>/depth_noise-<name>/;
-# a run of another training seed than the study's base seed one more: .../seed-<s>/.
-DEPTH_NOISE_DIR = "depth_noise-"
-SEED_DIR = "seed-"
-TRAIN_RESULT = "train.json"
-RELIANCE_RESULT = "reliance.json"
-RELIANCE_BY_STEP_DIR = "reliance_by_step"  # <step>.json per intermediate checkpoint, beside reliance.json
 RELIANCE_KEYS = ("rgb", "geometry", "vision", "state", "noise")
-REPORT_JSON = "report.json"
-REPORT_MD = "report.md"
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ class CellResult:
         split: ``"iid"`` or ``"ood"``.
         pc_success: Success rate in percent (``overall.pc_success`` of ``eval_info.json``).
         n_episodes: Episodes evaluated (``overall.n_episodes``).
+        seed: Training seed of the checkpoint, None for the study's base seed (or a cell of given checkpoints).
     """
 
     policy: str
@@ -64,48 +66,26 @@ class CellResult:
     split: str
     pc_success: float
     n_episodes: int
+    seed: int | None = None
 
 
-def run_dir(runs_dir: Path, policy: str, task: str, level: int, depth_noise: str = "none",
-            seed: int | None = None) -> Path:
-    """Where one training's results live; with depth noise, one ``depth_noise-<name>`` folder further down, and for
-    a seed other than the study's base seed (None) one ``seed-<s>`` folder more."""
-    level_dir = runs_dir / policy / task / f"level{level}"
-    noise_dir = level_dir if depth_noise == "none" else level_dir / f"{DEPTH_NOISE_DIR}{depth_noise}"
-    return noise_dir if seed is None else noise_dir / f"{SEED_DIR}{seed}"
-
-
-def cell_dir(runs_dir: Path, policy: str, task: str, level: int, split: str, depth_noise: str = "none") -> Path:
-    """Where a cell's ``lerobot-eval`` output lives; the layout :func:`load_results` reads back."""
-    return run_dir(runs_dir, policy, task, level, depth_noise) / split
-
-
-def _run_dirs(runs_dir: str | Path) -> list[Path]:
-    return sorted([*Path(runs_dir).glob("*/*/level*"), *Path(runs_dir).glob(f"*/*/level*/{DEPTH_NOISE_DIR}*")])
-
-
-def _parse_run_dir(path: Path) -> tuple[str, str, int]:
-    """(policy label, task, level) of a :func:`run_dir`; a noisy run's label is ``<policy>+<noise>``."""
-    noise = path.name.removeprefix(DEPTH_NOISE_DIR) if path.name.startswith(DEPTH_NOISE_DIR) else None
-    level_dir = path if noise is None else path.parent
-    policy = level_dir.parent.parent.name
-    label = policy if noise is None else f"{policy}+{noise}"
-    return label, level_dir.parent.name, int(level_dir.name.removeprefix("level"))
+def _label(policy: str, depth_noise: str) -> str:
+    """The policy's name in the report: a run with depth noise is ``<policy>+<noise>`` (a variant name cannot hold
+    a ``+``)."""
+    return policy if depth_noise == "none" else f"{policy}+{depth_noise}"
 
 
 def load_results(runs_dir: str | Path) -> list[CellResult]:
-    """Reads every ``<policy>/<task>/level<L>/[depth_noise-<name>/]<split>/eval_info.json`` under ``runs_dir``.
-
-    A cell with depth noise is reported as policy ``<policy>+<noise>`` (a variant name cannot hold a ``+``).
-    """
+    """Reads every ``<split>/eval_info.json`` of every run folder (:mod:`~lerobot_vgdp.study.layout`) under
+    ``runs_dir``; a cell with depth noise is policy ``<policy>+<noise>``."""
     results = []
-    for directory in _run_dirs(runs_dir):
+    for directory in all_run_dirs(runs_dir):
+        policy, task, level, noise, seed = parse_run_dir(directory)
         for path in sorted(directory.glob(f"*/{EVAL_INFO}")):
-            policy, task, level = _parse_run_dir(directory)
             overall = json.loads(path.read_text())["overall"]
             results.append(CellResult(
-                policy=policy, task=task, level=level, split=path.parent.name,
-                pc_success=float(overall["pc_success"]), n_episodes=int(overall["n_episodes"]),
+                policy=_label(policy, noise), task=task, level=level, split=path.parent.name,
+                pc_success=float(overall["pc_success"]), n_episodes=int(overall["n_episodes"]), seed=seed,
             ))
     return results
 
@@ -115,7 +95,8 @@ class RunRecord:
     """What a preset's study measured on one training besides success (``train.json``, ``reliance.json``).
 
     Args:
-        policy, task, level: The run.
+        policy, task, level: The run (``policy`` as in :class:`CellResult`).
+        seed: Its training seed, None for the study's base seed.
         train: Content of ``train.json``, or None when the study did not train it (checkpoints given).
         reliance: Content of ``reliance.json``, or None before that stage ran.
         reliance_by_step: Content of ``reliance_by_step/<step>.json`` by step (the intermediate checkpoints).
@@ -127,22 +108,28 @@ class RunRecord:
     train: dict | None
     reliance: dict | None
     reliance_by_step: dict[int, dict] = field(default_factory=dict)
+    seed: int | None = None
+
+    @property
+    def key(self) -> str:
+        """``<policy>/<task>/L<level>``, and ``/seed<s>`` for another seed than the base one."""
+        return f"{self.policy}/{self.task}/L{self.level}" + ("" if self.seed is None else f"/seed{self.seed}")
 
 
 def load_runs(runs_dir: str | Path) -> list[RunRecord]:
     """Reads the ``<policy>/<task>/level<L>/[depth_noise-<name>/]{train,reliance}.json`` files under ``runs_dir``."""
     records = []
-    for directory in _run_dirs(runs_dir):
+    for directory in all_run_dirs(runs_dir):
         files = {name: directory / name for name in (TRAIN_RESULT, RELIANCE_RESULT)}
         if not any(path.is_file() for path in files.values()):
             continue
         content = {name: json.loads(path.read_text()) if path.is_file() else None for name, path in files.items()}
-        policy, task, level = _parse_run_dir(directory)
+        policy, task, level, noise, seed = parse_run_dir(directory)
         by_step = {int(path.stem): json.loads(path.read_text())
                    for path in sorted((directory / RELIANCE_BY_STEP_DIR).glob("*.json"))}
         records.append(RunRecord(
-            policy=policy, task=task, level=level, train=content[TRAIN_RESULT], reliance=content[RELIANCE_RESULT],
-            reliance_by_step=by_step,
+            policy=_label(policy, noise), task=task, level=level, train=content[TRAIN_RESULT],
+            reliance=content[RELIANCE_RESULT], reliance_by_step=by_step, seed=seed,
         ))
     return records
 
@@ -168,7 +155,7 @@ def _run_summary(record: RunRecord) -> dict:
     steps = train.get("steps")
     tail = [point["loss"] for point in curve[-max(1, len(curve) // 10):]]  # last tenth: one noisy batch misleads
     summary = {
-        "policy": record.policy, "task": record.task, "level": record.level,
+        "key": record.key, "policy": record.policy, "task": record.task, "level": record.level, "seed": record.seed,
         "paper_row": paper_row(train.get("train_config")), "steps": steps, "wall_s": train.get("wall_s"),
         "s_per_step": train["wall_s"] / steps if steps and train.get("wall_s") else None,
         "epochs": _epochs(steps, train.get("batch_size"), train.get("dataset")),
@@ -274,6 +261,9 @@ def build_report(results: Sequence[CellResult], runs: Sequence[RunRecord] = ()) 
     """
     if not results:
         raise ValueError("No study results to report: no eval_info.json found under the study's runs folder.")
+    base_seeds = {(run.train or {}).get("seed") for run in runs if run.seed is None} - {None}
+    by_seed = list(results)
+    results, seed_rows = pool_seeds(by_seed, base_seeds.pop() if len(base_seeds) == 1 else None)
     seen = {(r.policy, r.task, r.level, r.split): r for r in results}
     policies = sorted({r.policy for r in results})
     tasks = _ordered_tasks(r.task for r in results)
@@ -296,12 +286,14 @@ def build_report(results: Sequence[CellResult], runs: Sequence[RunRecord] = ()) 
         for p in policies for t in tasks for lv in levels for s in splits if (p, t, lv, s) not in seen
     ]
     report["cells"] = [asdict(r) for r in results]
+    if len(results) != len(by_seed):
+        report["cells_by_seed"] = [asdict(r) for r in by_seed]
+    report["seeds"] = seed_rows
+    report["comparisons"] = pairwise_tests(results)
     if set(SPLITS) <= set(splits):
         report["fig1"] = _fig1(report)
     report["runs"] = [_run_summary(record) for record in runs]
-    report["reliance"] = {
-        f"{run['policy']}/{run['task']}/L{run['level']}": run["reliance"] for run in report["runs"] if "reliance" in run
-    }
+    report["reliance"] = {run["key"]: run["reliance"] for run in report["runs"] if "reliance" in run}
     return report
 
 
@@ -311,5 +303,5 @@ def write_report(output_dir: str | Path, report: dict, runs: Sequence[RunRecord]
     json_path, md_path = output_dir / REPORT_JSON, output_dir / REPORT_MD
     write_json_atomically(json_path, report)
     write_bytes_atomically(md_path, report_markdown(report).encode())
-    train_records = {f"{r.policy}/{r.task}/L{r.level}": r.train for r in runs if r.train is not None}
+    train_records = {r.key: r.train for r in runs if r.train is not None}
     return [json_path, md_path, *write_plots(report, train_records, output_dir)]

@@ -149,6 +149,43 @@ def fig1_table(report: dict) -> list[str]:
             *_table(["policy", f"L{fig1['level']} mean of IID and OOD (%)", "IID−OOD gap (pp)"], rows)]
 
 
+def run_label(run: dict) -> str:
+    """A run's policy, with its seed where it is not the study's base seed."""
+    return run["policy"] if run.get("seed") is None else f"{run['policy']} (seed {run['seed']})"
+
+
+def seed_table(report: dict) -> list[str]:
+    """Each seed's success of the cells trained with several seeds, their mean and spread."""
+    rows = report.get("seeds") or []
+    if not rows:
+        return []
+    seeds = sorted({seed for row in rows for seed in row["per_seed"]}, key=int)
+    body = [[row["policy"], row["task"], f"L{row['level']} {row['split'].upper()}",
+             *(_percent(row["per_seed"].get(seed)) for seed in seeds), _percent(row["mean"]), _percent(row["std"]),
+             f"{row['max'] - row['min']:.0f}"] for row in rows]
+    header = ["policy", "task", "cell", *(f"seed {seed}" for seed in seeds), "mean", "std (pp)", "max − min (pp)"]
+    return ["### Training seeds", "",
+            "Success (%) of each training seed, same demonstrations and episodes; the tables above pool the seeds' "
+            "episodes (their mean). `std` is the population standard deviation across seeds.", "",
+            *_table(header, body)]
+
+
+def comparisons_table(report: dict) -> list[str]:
+    """Fisher's exact test for each pair of policies of a task × level × split (pooled seeds)."""
+    tests = report.get("comparisons") or []
+    if not tests:
+        return []
+    body = [[test["task"], f"L{test['level']} {test['split'].upper()}",
+             f"{test['policies'][0]} {test['success'][0]:.0f} vs {test['policies'][1]} {test['success'][1]:.0f}",
+             f"{test['episodes'][0]} / {test['episodes'][1]}", f"{test['p_fisher']:.3f}",
+             "yes" if test["p_fisher"] < 0.05 else "no"] for test in tests]
+    header = ["task", "cell", "success (%)", "episodes", "Fisher p (two-sided)", "p < 0.05"]
+    return ["### Pairwise comparisons", "",
+            "Fisher's exact test on the episode counts: the probability of counts at least this uneven if both "
+            "policies were equally good. With 50 episodes a side, a difference of ~20 points is what p < 0.05 needs.",
+            "", *_table(header, body)]
+
+
 def reliance_table(report: dict) -> list[str]:
     """RMS change of the normalized action chunk when a branch is removed, next to the noise-draw change."""
     runs = [run for run in report.get("runs", []) if "reliance" in run]
@@ -158,7 +195,7 @@ def reliance_table(report: dict) -> list[str]:
     for run in runs:
         reliance = run["reliance"]
         start = reliance.get("at_episode_start") or {}
-        rows.append([run["policy"], run["task"], f"L{run['level']}",
+        rows.append([run_label(run), run["task"], f"L{run['level']}",
                      *(_number(reliance.get(key)) for key in ("rgb", "geometry", "vision", "state", "noise")),
                      *(_number(start.get(key)) for key in ("vision", "demonstrated", "state", "noise")),
                      _number(reliance.get("opening_probe_r2"), 2),
@@ -190,7 +227,7 @@ def condition_scale_table(report: dict) -> list[str]:
         if not scale:
             continue
         start = (run["reliance"].get("at_episode_start") or {}).get("condition_scale") or {}
-        rows.append([run["policy"], run["task"], f"L{run['level']}",
+        rows.append([run_label(run), run["task"], f"L{run['level']}",
                      *(_number(scale[part][key]) for part in ("state", "camera") for key in ("magnitude", "variation")),
                      _number((start.get("camera") or {}).get("variation")), str(scale["camera"]["width"])])
     if not rows:
@@ -212,7 +249,7 @@ def reliance_over_training_table(report: dict) -> list[str]:
     for run in report.get("runs", []):
         for point in run.get("reliance_over_training", []):
             start = point.get("at_episode_start") or {}
-            rows.append([run["policy"], run["task"], f"L{run['level']}", str(point["step"]),
+            rows.append([run_label(run), run["task"], f"L{run['level']}", str(point["step"]),
                          *(_number(start.get(key)) for key in ("vision", "noise", "demonstrated")),
                          *(_number(point.get(key)) for key in ("vision", "state", "noise")),
                          _number(point.get("opening_probe_r2"), 2)])
@@ -232,7 +269,7 @@ def training_table(report: dict) -> list[str]:
     runs = [run for run in report.get("runs", []) if run.get("steps")]
     if not runs:
         return []
-    rows = [[run["policy"], run["task"], f"L{run['level']}", str(run["steps"]), _number(run.get("epochs"), 0),
+    rows = [[run_label(run), run["task"], f"L{run['level']}", str(run["steps"]), _number(run.get("epochs"), 0),
              f"{run['wall_s'] / 3600:.2f}" if run.get("wall_s") else "—", _number(run.get("s_per_step"), 2),
              _number(run.get("final_loss"))] for run in runs]
     header = ["policy", "task", "level", "steps", "epochs", "wall (h)", "s/step", "final loss (last 10 %)"]
@@ -249,6 +286,7 @@ def report_markdown(report: dict) -> str:
     ]
     for task in report["tasks"]:
         lines += table_v(report, task)
+    lines += [*seed_table(report), *comparisons_table(report)]
     lines += ["## Summary (Table I)", "", *summary_table(report), *per_task_and_level_tables(report),
               *fig1_table(report), *reliance_table(report), *condition_scale_table(report),
               *reliance_over_training_table(report),

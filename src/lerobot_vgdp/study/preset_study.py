@@ -34,26 +34,37 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
-from lerobot_vgdp.study.preset import Run, StudyPreset
-from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, run_logged
-from lerobot_vgdp.study.provenance import hardware, project_commit
-from lerobot_vgdp.study.report import (
-    DEPTH_NOISE_DIR,
+from lerobot_vgdp.study.commands import lerobot_eval_command
+from lerobot_vgdp.study.demonstrations import Demonstrations, noise_args, repo_id
+from lerobot_vgdp.study.layout import (
     EVAL_INFO,
     RELIANCE_BY_STEP_DIR,
     RELIANCE_RESULT,
+    RUN_RECORD,
+    RUNS_DIR,
+    STUDY_FILE,
     TRAIN_RESULT,
     run_dir,
 )
+from lerobot_vgdp.study.preset import Run, StudyPreset
+from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, run_logged
+from lerobot_vgdp.study.provenance import hardware, measurement_record, project_commit
 from lerobot_vgdp.study.training_log import kept_wall_time, loss_curve, start_marker, training_attempts
-
-STUDY_FILE = "study.json"
-RUN_RECORD = "run.json"
 
 logger = logging.getLogger(__name__)
 
 
-class Protocol:
+def preset_run_dir(folder: Path, preset: StudyPreset, run: Run) -> Path:
+    """A run's folder under a results folder or a work dir (the preset's base seed keeps the plain layout)."""
+    seed = None if run.seed == preset.train.seed else run.seed
+    return run_dir(Path(folder) / RUNS_DIR, run.policy, run.task, run.level, run.depth_noise, seed)
+
+
+def eval_result(output_dir: Path, preset: StudyPreset, run: Run, split: str) -> Path:
+    return preset_run_dir(output_dir, preset, run) / split / EVAL_INFO
+
+
+class PresetStudy:
     """Runs a :class:`StudyPreset` (see the module docstring).
 
     Args:
@@ -68,27 +79,20 @@ class Protocol:
         self.output_dir = Path(output_dir)
         self.work_dir = Path(work_dir)
         self.threads = threads
+        self.demos = Demonstrations(preset, self.work_dir, threads)
 
     # ------------------------------------------------------------------ layout
     def runs(self) -> list[Run]:
         return self.preset.runs()
 
-    def _layout(self, runs_dir: Path, run: Run) -> Path:
-        seed = None if run.seed == self.preset.train.seed else run.seed
-        return run_dir(runs_dir, run.policy, run.task, run.level, run.depth_noise, seed)
-
     def result_dir(self, run: Run) -> Path:
-        return self._layout(self.output_dir / "runs", run)
+        return preset_run_dir(self.output_dir, self.preset, run)
 
     def run_work_dir(self, run: Run) -> Path:
-        return self._layout(self.work_dir / "runs", run)
+        return preset_run_dir(self.work_dir, self.preset, run)
 
     def eval_result(self, run: Run, split: str) -> Path:
-        return self.result_dir(run) / split / EVAL_INFO
-
-    def demos_dir(self, task: str, level: int, kind: str, depth_noise: str = "none") -> Path:
-        level_dir = self.work_dir / "demos" / task / f"level{level}"
-        return (level_dir if depth_noise == "none" else level_dir / f"{DEPTH_NOISE_DIR}{depth_noise}") / kind
+        return eval_result(self.output_dir, self.preset, run, split)
 
     def checkpoint(self, run: Run) -> Path:
         return self.run_work_dir(run) / "train" / "checkpoints" / "last"
@@ -128,12 +132,12 @@ class Protocol:
 
     def complete_run(self, run: Run) -> None:
         """Demonstrations, training, evaluations and reliance of one run, skipping what is already there."""
-        train_dataset = self.ensure_demos(run.task, run.level, "train", run.depth_noise)
+        train_dataset = self.demos.ensure(run.task, run.level, "train", run.depth_noise)
         train_result = self.result_dir(run) / TRAIN_RESULT
         if self._needs_training(run):
             self.train(run, train_dataset)
         if self._intermediate_checkpoints(run):
-            heldout = self.ensure_demos(run.task, run.level, "heldout", run.depth_noise)
+            heldout = self.demos.ensure(run.task, run.level, "heldout", run.depth_noise)
             self.diagnose_reliance_over_training(run, heldout, train_dataset)
         if not train_result.is_file():
             self.publish_training(run, train_dataset)
@@ -142,7 +146,7 @@ class Protocol:
             if not self.eval_result(run, split).is_file():
                 self.evaluate(run, split, run_id)
         if not (self.result_dir(run) / RELIANCE_RESULT).is_file():
-            heldout = self.ensure_demos(run.task, run.level, "heldout", run.depth_noise)
+            heldout = self.demos.ensure(run.task, run.level, "heldout", run.depth_noise)
             self.diagnose_reliance(run, heldout, train_dataset, run_id)
 
     def _needs_training(self, run: Run) -> bool:
@@ -159,35 +163,6 @@ class Protocol:
             shutil.rmtree(self.result_dir(run))
         return not finished
 
-    # ------------------------------------------------------------------ demonstrations
-    def ensure_demos(self, task: str, level: int, kind: str, depth_noise: str = "none") -> Path:
-        """The IID dataset of one task × level (``kind`` "train" or "heldout"), generated if absent."""
-        root = self.demos_dir(task, level, kind, depth_noise)
-        if (root / "meta" / "info.json").is_file():
-            return root
-        episodes = self.preset.demos.episodes if kind == "train" else self.preset.reliance.episodes
-        seed = self.preset.demos.seed if kind == "train" else self.preset.reliance.seed
-        command = [
-            *cli_command("vgdp-generate-demos"), f"--task={task}", f"--level={level}", "--split=iid",
-            f"--episodes={episodes}", f"--root={root}", f"--image-size={self.preset.demos.image_size}",
-            f"--seed={seed}", f"--repo-id={self.repo_id(task, level, kind, depth_noise)}",
-            *self._noise_args("--depth-noise", depth_noise),
-        ]
-        what = f"{task} L{level} {kind}" + ("" if depth_noise == "none" else f" depth_noise={depth_noise}")
-        logger.info(f"vgdp-generate-demos {what} ({episodes} episodes)")
-        run_logged(command, root.parent / f"{kind}.log", f"vgdp-generate-demos of {what}", self.threads)
-        return root
-
-    @staticmethod
-    def repo_id(task: str, level: int, kind: str, depth_noise: str = "none") -> str:
-        noise = "" if depth_noise == "none" else f"_{depth_noise}"
-        return f"local/vgdp_study_{task}_l{level}_{kind}{noise}"
-
-    @staticmethod
-    def _noise_args(option: str, depth_noise: str) -> list[str]:
-        """The noise option of a command; none for "none", so noise-free commands stay as they always were."""
-        return [] if depth_noise == "none" else [f"{option}={depth_noise}"]
-
     # ------------------------------------------------------------------ training
     def _run_record(self, run: Run) -> dict[str, Any] | None:
         path = self.run_work_dir(run) / RUN_RECORD
@@ -201,14 +176,14 @@ class Protocol:
         p, policy = self.preset, self.preset.policies[run.policy]
         return [
             *cli_command("lerobot-train"), f"--config_path={policy.config}",
-            f"--dataset.repo_id={self.repo_id(run.task, run.level, 'train', run.depth_noise)}",
+            f"--dataset.repo_id={repo_id(run.task, run.level, 'train', run.depth_noise)}",
             f"--dataset.root={dataset}",
             f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.train.steps}",
             f"--batch_size={p.train.batch_size}", f"--seed={run.seed}", f"--save_freq={p.train.save_freq}",
             f"--log_freq={p.train.log_freq}", f"--num_workers={p.train.num_workers}", "--env_eval_freq=0",
             "--wandb.enable=false", f"--policy.device={p.device}", "--policy.push_to_hub=false",
             f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
-            *self._noise_args("--env.depth_noise", run.depth_noise), *p.train.args, *policy.args,
+            *noise_args("--env.depth_noise", run.depth_noise), *p.train.args, *policy.args,
         ]
 
     def train(self, run: Run, dataset: Path) -> None:
@@ -279,14 +254,11 @@ class Protocol:
     # ------------------------------------------------------------------ evaluation
     def eval_command(self, run: Run, split: str, output_dir: Path) -> list[str]:
         p = self.preset
-        length = [] if p.eval.episode_length is None else [f"--env.episode_length={p.eval.episode_length}"]
-        return [
-            *cli_command("lerobot-eval"), f"--policy.path={self.checkpoint(run) / 'pretrained_model'}",
-            "--env.type=vgdp_franka", f"--env.task={run.task}", f"--env.level={run.level}", f"--env.split={split}",
-            f"--env.image_size={p.demos.image_size}", *self._noise_args("--env.depth_noise", run.depth_noise),
-            *length, f"--eval.n_episodes={p.eval.episodes}",
-            "--eval.batch_size=1", f"--policy.device={p.device}", f"--seed={p.eval.seed}", f"--output_dir={output_dir}",
-        ]
+        return lerobot_eval_command(
+            self.checkpoint(run) / "pretrained_model", run.task, run.level, split, image_size=p.demos.image_size,
+            episodes=p.eval.episodes, device=p.device, output_dir=output_dir, seed=p.eval.seed,
+            episode_length=p.eval.episode_length, depth_noise=run.depth_noise,
+        )
 
     def evaluate(self, run: Run, split: str, run_id: str) -> None:
         """``lerobot-eval`` of the run's checkpoint on one split; publishes its ``eval_info.json``."""
@@ -300,8 +272,7 @@ class Protocol:
         info = json.loads((output / EVAL_INFO).read_text())
         info["overall"].pop("video_paths", None)  # videos stay in the work dir; results hold numbers only
         info["vgdp_study"] = {"run_id": run_id, "split": split, "seed": self.preset.eval.seed,
-                              "wall_s": round(time.monotonic() - began, 1), "command": command,
-                              "hardware": hardware(self.threads), "commit": project_commit(),
+                              **measurement_record(command, time.monotonic() - began, self.threads),
                               **({} if run.depth_noise == "none" else {"depth_noise": run.depth_noise})}
         final = self.eval_result(run, split)
         final.parent.mkdir(parents=True, exist_ok=True)
@@ -313,10 +284,10 @@ class Protocol:
         return [
             *cli_command("vgdp-reliance"), f"--checkpoint={checkpoint / 'pretrained_model'}",
             f"--dataset-root={heldout}",
-            f"--repo-id={self.repo_id(run.task, run.level, 'heldout', run.depth_noise)}",
+            f"--repo-id={repo_id(run.task, run.level, 'heldout', run.depth_noise)}",
             f"--frames={self.preset.reliance.frames}", f"--output={output}", f"--run-id={run_id}",
             f"--probe-dataset-root={train_dataset}",
-            f"--probe-repo-id={self.repo_id(run.task, run.level, 'train', run.depth_noise)}",
+            f"--probe-repo-id={repo_id(run.task, run.level, 'train', run.depth_noise)}",
         ]
 
     def diagnose_reliance(self, run: Run, heldout: Path, train_dataset: Path, run_id: str) -> None:

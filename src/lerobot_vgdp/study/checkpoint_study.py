@@ -22,12 +22,11 @@ from typing import Any
 
 from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
+from lerobot_vgdp.study.commands import lerobot_eval_command
+from lerobot_vgdp.study.layout import CELL_INFO, EVAL_INFO, EVAL_LOG, RUNS_DIR, cell_dir
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, log_tail, run_logged
-from lerobot_vgdp.study.provenance import hardware, project_commit
-from lerobot_vgdp.study.report import EVAL_INFO, cell_dir
+from lerobot_vgdp.study.provenance import measurement_record
 
-CELL_INFO = "cell.json"
-EVAL_LOG = "eval.log"
 # A policy name becomes a folder name; keep it to characters that are safe in paths on every OS.
 POLICY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
@@ -114,7 +113,7 @@ class StudyConfig:
 
     @property
     def runs_dir(self) -> Path:
-        return self.output_dir / "runs"
+        return self.output_dir / RUNS_DIR
 
     def cells(self) -> list[Cell]:
         return [
@@ -154,8 +153,6 @@ class StudyCellError(StudyStepError):
 
 # Settings a cell records only where they differ from these defaults, so cells evaluated before they existed match.
 OPTIONAL_SETTINGS = {"seed": None, "camera_fault": "none"}
-# The lerobot-eval flag of each, passed only where it is set.
-OPTIONAL_FLAGS = {"seed": "--seed", "camera_fault": "--env.camera_fault"}
 
 
 def _optional_settings(config: StudyConfig) -> dict[str, Any]:
@@ -166,23 +163,11 @@ def _optional_settings(config: StudyConfig) -> dict[str, Any]:
 
 def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[str]:
     """The ``lerobot-eval`` command line of one cell, evaluated into ``output_dir``."""
-    episode_length = [] if config.episode_length is None else [f"--env.episode_length={config.episode_length}"]
-    optional = [f"{OPTIONAL_FLAGS[name]}={value}" for name, value in _optional_settings(config).items()]
-    return [
-        *config.eval_command,
-        f"--policy.path={config.policies[cell.policy]}",
-        "--env.type=vgdp_franka",
-        f"--env.task={cell.task}",
-        f"--env.level={cell.level}",
-        f"--env.split={cell.split}",
-        f"--env.image_size={config.image_size}",
-        *episode_length,
-        f"--eval.n_episodes={config.episodes}",
-        "--eval.batch_size=1",
-        f"--policy.device={config.device}",
-        *optional,
-        f"--output_dir={output_dir}",
-    ]
+    return lerobot_eval_command(
+        config.policies[cell.policy], cell.task, cell.level, cell.split, image_size=config.image_size,
+        episodes=config.episodes, device=config.device, output_dir=output_dir, seed=config.seed,
+        episode_length=config.episode_length, camera_fault=config.camera_fault, program=config.eval_command,
+    )
 
 
 def _cell_settings(config: StudyConfig, cell: Cell) -> dict[str, Any]:
@@ -240,10 +225,9 @@ def _run_cell(config: StudyConfig, cell: Cell, final_dir: Path) -> None:
     # lerobot-eval records absolute video paths, which must point into the final folder after the rename.
     info = _replace_paths(json.loads(info_path.read_text()), str(partial_dir), str(final_dir))
     threads = os.environ.get("OMP_NUM_THREADS")
-    info["vgdp_study"] = {"command": eval_arguments(config, cell, final_dir), "seed": config.seed,
-                          "camera_fault": config.camera_fault,
-                          "wall_s": round(time.monotonic() - began, 1), "commit": project_commit(),
-                          "hardware": hardware(int(threads) if threads and threads.isdigit() else None)}
+    info["vgdp_study"] = {"seed": config.seed, "camera_fault": config.camera_fault,
+                          **measurement_record(eval_arguments(config, cell, final_dir), time.monotonic() - began,
+                                               int(threads) if threads and threads.isdigit() else None)}
     write_json_atomically(info_path, info)
     write_json_atomically(partial_dir / CELL_INFO, _cell_settings(config, cell))
     # A folder without eval_info.json at the final path is no finished cell (e.g. made by hand): replace it.
