@@ -43,8 +43,9 @@ def test_noisy_and_noise_free_policies_are_not_compared_with_each_other():
 
 def test_the_report_reads_seed_folders_pools_them_and_tables_each_seed(tmp_path):
     runs = tmp_path / "runs"
-    for folder, success, seed in (("vgdp/close_box/level2", 80.0, 1000),
-                                  ("vgdp/close_box/level2/seed-1001", 60.0, 1001), ("dp3/close_box/level2", 90.0, 1000)):
+    cells = (("vgdp/close_box/level2", 80.0, 1000), ("vgdp/close_box/level2/seed-1001", 60.0, 1001),
+             ("dp3/close_box/level2", 90.0, 1000))
+    for folder, success, seed in cells:
         (runs / folder / "iid").mkdir(parents=True)
         (runs / folder / "iid" / "eval_info.json").write_text(
             json.dumps({"overall": {"pc_success": success, "n_episodes": 50}}))
