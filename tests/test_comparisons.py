@@ -59,3 +59,30 @@ def test_the_report_reads_seed_folders_pools_them_and_tables_each_seed(tmp_path)
     markdown = report_markdown(report)
     assert "| vgdp | close_box | L2 IID | 80.0 | 60.0 | 70.0 | 10.0 | 20 |" in markdown
     assert "dp3 90 vs vgdp 70" in markdown
+
+
+def test_code_marks_name_commits_missing_from_the_repository_dirty_trees_and_differing_src():
+    import subprocess
+
+    from lerobot_vgdp.study.provenance import REPOSITORY, code_marks
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(REPOSITORY), *args], capture_output=True, text=True)
+
+    head = git("rev-parse", "HEAD").stdout.strip()
+    older = git("rev-list", "--max-count=1", "HEAD~3", "--", "src").stdout.strip()
+    if not head or not older:
+        pytest.skip("needs a git checkout with history")
+    missing = "0123456789abcdef0123456789abcdef01234567"
+    marks = code_marks([
+        {"key": "clean", "commits": [head], "eval_commits": [head]},
+        {"key": "missing", "commits": [missing], "eval_commits": [head]},
+        {"key": "dirty", "commits": [f"{head}+dirty"], "eval_commits": [head]},
+        {"key": "differs", "commits": [older], "eval_commits": [head]},
+        {"key": "unrecorded", "commits": ["not recorded"], "eval_commits": [head]},
+    ])
+    assert "clean" not in marks
+    assert marks["missing"] == [f"{missing[:12]} is not in the repository"]
+    assert marks["dirty"] == [f"{head[:12]} with uncommitted changes"]
+    assert marks["differs"] == ["its training and evaluation ran on different src/"]
+    assert marks["unrecorded"] == ["a commit was not recorded"]

@@ -2,7 +2,14 @@
 
 import pytest
 
-from lerobot_vgdp.study.readme import BEGIN, END, unresolved_vgdp_leads, update_readme, where_vgdp_does_not_win
+from lerobot_vgdp.study.readme import (
+    begin_marker,
+    end_marker,
+    marked_blocks,
+    unresolved_vgdp_leads,
+    update_readme,
+    where_vgdp_does_not_win,
+)
 
 
 def report_of(successes: dict[tuple[str, str], float], episodes: int = 50) -> dict:
@@ -42,12 +49,17 @@ def test_a_tie_is_not_a_win_and_overlapping_losses_say_so():
     assert where_vgdp_does_not_win(report_of({("vgdp", "iid"): 50.0})) == ["- no other policy has been measured yet."]
 
 
-def test_only_the_marked_block_is_rewritten(tmp_path):
+def test_only_the_marked_blocks_of_the_preset_are_rewritten(tmp_path):
     readme = tmp_path / "README.md"
-    readme.write_text(f"intro\n{BEGIN}\nold\n{END}\noutro\n")
-    update_readme(readme, f"{BEGIN}\nnew\n{END}")
-    assert readme.read_text() == f"intro\n{BEGIN}\nnew\n{END}\noutro\n"
+    cpu, summary, other = begin_marker("cpu"), begin_marker("cpu", "summary"), begin_marker("other")
+    text = (f"intro\n{cpu}\nold\n{end_marker('cpu')}\n{summary}\nold\n{end_marker('cpu', 'summary')}\n"
+            f"{other}\nkept\n{end_marker('other')}\noutro\n")
+    readme.write_text(text)
+    assert marked_blocks(text, "cpu") == ["results", "summary"] and marked_blocks(text, "nope") == []
+    update_readme(readme, {"results": f"{cpu}\nnew\n{end_marker('cpu')}",
+                           "summary": f"{summary}\nshort\n{end_marker('cpu', 'summary')}"}, "cpu")
+    assert readme.read_text() == text.replace("\nold\n", "\nnew\n", 1).replace("\nold\n", "\nshort\n", 1)
     readme.write_text("no markers\n")
     with pytest.raises(ValueError, match="must hold the line"):
-        update_readme(readme, f"{BEGIN}\nnew\n{END}")
+        update_readme(readme, {"results": "x"}, "cpu")
     assert readme.read_text() == "no markers\n"

@@ -12,7 +12,7 @@ import pytest
 from lerobot_vgdp.cli.study import main
 from lerobot_vgdp.study import CellResult, StudyCellError, StudyConfig, build_report, load_results, run_study
 from lerobot_vgdp.study.layout import cell_dir
-from lerobot_vgdp.study.readme import BEGIN, END
+from lerobot_vgdp.study.readme import begin_marker, end_marker
 from lerobot_vgdp.study.report import relative_dispersion, report_markdown
 
 # Stands in for lerobot-eval: logs each launch, then writes eval_info.json with the success of a table, or fails
@@ -166,7 +166,7 @@ def test_a_camera_fault_and_seed_reach_lerobot_eval_and_the_cell_record(tmp_path
         run_study(StudyConfig(**same_cell))  # leaving the options out is a change too
     # The README shows the stock lerobot-eval line of a cell, whatever program launched it.
     readme = tmp_path / "README.md"
-    readme.write_text(f"{BEGIN}\n{END}\n")
+    readme.write_text(f"{begin_marker('study')}\n{end_marker('study')}\n")
     main(["--report-only", f"--output-dir={tmp_path / 'study'}", f"--readme={readme}"])
     assert ("lerobot-eval --policy.path=<checkpoint>/pretrained_model --env.type=vgdp_franka --env.task=close_box"
             in readme.read_text())

@@ -34,8 +34,15 @@ from lerobot_vgdp.study.layout import RUNS_DIR, STUDY_FILE
 from lerobot_vgdp.study.preset import PresetError, StudyPreset, load_preset
 from lerobot_vgdp.study.preset_study import PresetStudy, eval_result
 from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
-from lerobot_vgdp.study.provenance import project_commit
-from lerobot_vgdp.study.readme import readme_section, update_readme
+from lerobot_vgdp.study.provenance import code_marks, project_commit
+from lerobot_vgdp.study.readme import (
+    begin_marker,
+    end_marker,
+    marked_blocks,
+    readme_section,
+    readme_summary,
+    update_readme,
+)
 from lerobot_vgdp.study.report import (
     build_report,
     load_results,
@@ -118,19 +125,32 @@ def _pending_cells(output_dir: Path, preset: StudyPreset | None) -> list[str]:
             if not eval_result(output_dir, preset, run, split).is_file()]
 
 
+def _update_page(page: Path, report: dict, output_dir: Path, preset: StudyPreset | None) -> None:
+    """Rewrites the preset's marked blocks of ``page`` (its full results section and/or its summary)."""
+    study = _study_record(output_dir)
+    name = preset.name if preset else (study["name"] if study else output_dir.name)
+    blocks = marked_blocks(page.read_text(), name)
+    if not blocks:
+        raise ValueError(f"it holds no block of preset {name!r}; add the lines {begin_marker(name)!r} and "
+                         f"{end_marker(name)!r} (or the summary ones) where the results go.")
+    shown_dir = os.path.relpath(output_dir.resolve(), page.resolve().parent)
+    pending = _pending_cells(output_dir, preset)
+    details = os.path.relpath(page.resolve().parent.joinpath("docs", "results.md"), page.resolve().parent)
+    sections = {"results": readme_section(report, name, shown_dir, output_dir, pending, str(page)),
+                "summary": readme_summary(report, name, shown_dir, details, pending)}
+    update_readme(page, {block: sections[block] for block in blocks}, name)
+
+
 def _report(output_dir: Path, readme: Path | None = None, preset: StudyPreset | None = None) -> None:
     """Rebuilds the report of every finished cell under ``output_dir/runs``, prints it, and updates ``readme``."""
     runs = load_runs(output_dir / RUNS_DIR)
     report = build_report(load_results(output_dir / RUNS_DIR), runs)
+    report["code_marks"] = code_marks(report["runs"])
     written = write_report(output_dir, report, runs)
     print(report_markdown(report))
     if readme is not None:
-        shown_dir = os.path.relpath(output_dir.resolve(), readme.resolve().parent)
         try:
-            study = _study_record(output_dir)
-            name = preset.name if preset else (study["name"] if study else output_dir.name)
-            section = readme_section(report, name, shown_dir, output_dir, _pending_cells(output_dir, preset))
-            update_readme(readme, section)
+            _update_page(readme, report, output_dir, preset)
         except (OSError, ValueError) as error:
             raise SystemExit(f"--readme {readme}: {error}") from error
         written.append(readme)

@@ -82,3 +82,38 @@ def measurement_record(command: list[str], wall_s: float, threads: int | None) -
     """What every measured result of a study records beside its numbers: the command, its wall time, the machine
     with its package versions, and the project commit."""
     return {"command": command, "wall_s": round(wall_s, 1), "hardware": hardware(threads), "commit": project_commit()}
+
+
+def _git(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", "-C", str(REPOSITORY), *args], capture_output=True, text=True, check=False)
+
+
+def code_marks(runs: list[dict]) -> dict[str, list[str]]:
+    """Per run summary of the report (``key``, ``commits``, ``eval_commits``), what makes its code uncertain: a
+    training or evaluation commit this repository does not hold (nobody can check out the code that made it), one
+    run from uncommitted changes, or training and evaluation commits whose ``src/`` differ. Empty where this is not
+    a git checkout (nothing can be checked)."""
+    if not (REPOSITORY / ".git").exists() or shutil.which("git") is None:
+        return {}
+    marks: dict[str, list[str]] = {}
+    for run in runs:
+        reasons = []
+        train = [c for c in run.get("commits", []) if c != "not recorded"]
+        evals = [c for c in run.get("eval_commits", []) if c != "not recorded"]
+        if "not recorded" in (*run.get("commits", []), *run.get("eval_commits", [])):
+            reasons.append("a commit was not recorded")
+        for commit in sorted(set(train + evals)):
+            sha = commit.removesuffix("+dirty")
+            if commit.endswith("+dirty"):
+                reasons.append(f"{sha[:12]} with uncommitted changes")
+            if _git("cat-file", "-e", f"{sha}^{{commit}}").returncode != 0:
+                reasons.append(f"{sha[:12]} is not in the repository")
+        known = [c.removesuffix("+dirty") for c in set(train + evals)
+                 if _git("cat-file", "-e", f"{c.removesuffix('+dirty')}^{{commit}}").returncode == 0]
+        train_known = [c for c in known if c in {t.removesuffix("+dirty") for t in train}]
+        eval_known = [c for c in known if c in {e.removesuffix("+dirty") for e in evals}]
+        if any(_git("diff", "--quiet", a, b, "--", "src").returncode != 0 for a in train_known for b in eval_known):
+            reasons.append("its training and evaluation ran on different src/")
+        if reasons:
+            marks[run["key"]] = reasons
+    return marks

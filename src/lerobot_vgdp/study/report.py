@@ -100,6 +100,8 @@ class RunRecord:
         train: Content of ``train.json``, or None when the study did not train it (checkpoints given).
         reliance: Content of ``reliance.json``, or None before that stage ran.
         reliance_by_step: Content of ``reliance_by_step/<step>.json`` by step (the intermediate checkpoints).
+        eval_commits: The project commits its evaluations ran from (``vgdp_study.commit`` of each split's
+            ``eval_info.json``).
     """
 
     policy: str
@@ -109,6 +111,7 @@ class RunRecord:
     reliance: dict | None
     reliance_by_step: dict[int, dict] = field(default_factory=dict)
     seed: int | None = None
+    eval_commits: tuple[str, ...] = ()
 
     @property
     def key(self) -> str:
@@ -127,9 +130,11 @@ def load_runs(runs_dir: str | Path) -> list[RunRecord]:
         policy, task, level, noise, seed = parse_run_dir(directory)
         by_step = {int(path.stem): json.loads(path.read_text())
                    for path in sorted((directory / RELIANCE_BY_STEP_DIR).glob("*.json"))}
+        eval_commits = sorted({json.loads(path.read_text()).get("vgdp_study", {}).get("commit") or "not recorded"
+                               for path in directory.glob(f"*/{EVAL_INFO}")})
         records.append(RunRecord(
             policy=_label(policy, noise), task=task, level=level, train=content[TRAIN_RESULT],
-            reliance=content[RELIANCE_RESULT], reliance_by_step=by_step, seed=seed,
+            reliance=content[RELIANCE_RESULT], reliance_by_step=by_step, seed=seed, eval_commits=tuple(eval_commits),
         ))
     return records
 
@@ -162,6 +167,7 @@ def _run_summary(record: RunRecord) -> dict:
         "final_loss": statistics.fmean(tail) if tail else None,
         "hardware": train.get("hardware"), "dataset": train.get("dataset"),
         "commits": _as_list(train.get("commit")),
+        "eval_commits": list(record.eval_commits),
         "threads": sorted({a["threads"] for a in train.get("attempts", []) if a.get("threads")}),
     }
     if record.reliance is not None:

@@ -170,6 +170,17 @@ def seed_table(report: dict) -> list[str]:
             *_table(header, body)]
 
 
+def code_marks_lines(report: dict) -> list[str]:
+    """The runs whose code cannot be checked out or whose training and evaluation code differ."""
+    marks = report.get("code_marks") or {}
+    if not marks:
+        return []
+    runs = len(report.get("runs", []))
+    return [f"**Code provenance**: {len(marks)} of {runs} runs are marked — their numbers are exact (every count "
+            "recomputes from the committed per-episode data) but the code behind them is uncertain:", "",
+            *(f"- {key}: {'; '.join(reasons)}" for key, reasons in sorted(marks.items())), ""]
+
+
 def comparisons_table(report: dict) -> list[str]:
     """Fisher's exact test for each pair of policies of a task × level × split (pooled seeds)."""
     tests = report.get("comparisons") or []
@@ -286,7 +297,7 @@ def report_markdown(report: dict) -> str:
     ]
     for task in report["tasks"]:
         lines += table_v(report, task)
-    lines += [*seed_table(report), *comparisons_table(report)]
+    lines += [*code_marks_lines(report), *seed_table(report), *comparisons_table(report)]
     lines += ["## Summary (Table I)", "", *summary_table(report), *per_task_and_level_tables(report),
               *fig1_table(report), *reliance_table(report), *condition_scale_table(report),
               *reliance_over_training_table(report),
