@@ -60,12 +60,52 @@ def table_heights(camera: dict, width: int, height: int, extrinsics: np.ndarray,
     return cloud[:, 2]
 
 
+def mujoco_camera_pose(camera: dict, width: int, height: int) -> np.ndarray:
+    """The camera → base transform as MuJoCo itself places the camera (its world pose after ``mj_forward``, the base
+    at the world origin), in OpenCV axes: the ground truth, independent of the code that computed the placement."""
+    from lerobot_vgdp.robots.franka.mujoco_backend import MujocoFrankaBackend
+
+    config = MujocoRGBDCameraConfig(**camera, fovy=45.0, width=width, height=height)
+    backend = MujocoFrankaBackend({"front": config})
+    mujoco.mj_forward(backend.model, backend.data)
+    index = backend.model.camera("front").id
+    pose = np.eye(4)
+    # MuJoCo's camera looks along its -z with +y up; OpenCV's along +z with +y down.
+    pose[:3, :3] = backend.data.cam_xmat[index].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = backend.data.cam_xpos[index]
+    return pose
+
+
+def rotation_about(axis: list[float], degrees: float) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    angle = np.radians(degrees)
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+@pytest.mark.parametrize(("offset_m", "axis", "degrees"), [
+    ([0.01, 0.0, 0.0], [0, 0, 1], 0.0), ([0.0, 0.003, -0.004], [1, 0, 0], 2.5), ([0.0, 0.0, 0.0], [1, 1, 0], 30.0),
+    ([0.2, 0.0, 0.0], [0, 1, 0], 179.0),
+])
+def test_transform_error_reports_known_offsets_and_rotations(offset_m, axis, degrees):
+    truth = np.eye(4)
+    truth[:3, :3], truth[:3, 3] = rotation_about([0.3, -0.5, 1.0], 40.0), [0.4, -0.9, 0.5]
+    estimate = truth.copy()
+    estimate[:3, :3] = truth[:3, :3] @ rotation_about(axis, degrees)
+    estimate[:3, 3] = truth[:3, 3] + offset_m
+    error_mm, error_deg = transform_error(estimate, truth)
+    assert error_mm == pytest.approx(1000 * np.linalg.norm(offset_m), abs=1e-9)
+    assert error_deg == pytest.approx(degrees, abs=1e-6)
+    assert transform_error(truth, estimate) == pytest.approx((error_mm, error_deg), abs=1e-6)
+
+
 def test_eye_to_hand_recovers_the_camera_and_the_table_plane(tmp_path):
     output = tmp_path / "hand_eye.json"
     run_cli("--mode=eye_to_hand", camera_option(HAND_CAMERA, 640, 480), "--sim_board=gripper",
             "--robot.max_joint_step_rad=0.2", "--num_poses=10", f"--output={output}")
     written = json.loads(output.read_text())
-    truth = look_at_extrinsics(HAND_CAMERA["position"], HAND_CAMERA["look_at"])
+    truth = mujoco_camera_pose(HAND_CAMERA, 640, 480)
+    assert transform_error(look_at_extrinsics(HAND_CAMERA["position"], HAND_CAMERA["look_at"]), truth)[0] < 1e-6
     # What the realsense_rgbd camera would load from this file.
     recovered = load_extrinsics(None, output, "front")
     error_mm, error_deg = transform_error(recovered, truth)
@@ -85,7 +125,7 @@ def test_board_on_table_recovers_the_camera_and_the_table_plane(tmp_path):
     run_cli("--mode=board_on_table", camera_option(TABLE_CAMERA, 1280, 960), "--sim_board=table",
             f"--board_pose={TABLE_BOARD_POSE}", "--frames=1", f"--output={output}")
     recovered = load_extrinsics(None, output, "front")
-    truth = look_at_extrinsics(TABLE_CAMERA["position"], TABLE_CAMERA["look_at"])
+    truth = mujoco_camera_pose(TABLE_CAMERA, 1280, 960)
     error_mm, error_deg = transform_error(recovered, truth)
     print(f"board_on_table: error {error_mm:.2f} mm / {error_deg:.3f} deg")
     assert error_mm < 2.0 and error_deg < 0.1
@@ -103,6 +143,18 @@ def test_too_few_poses_with_the_board_is_a_clear_error(tmp_path):
                 "--num_poses=2", "--min_poses=3", f"--output={output}")
     assert "found in 0 of 2 poses, fewer than --min_poses=3" in str(raised.value.code)
     assert not output.exists()
+
+
+@pytest.mark.parametrize("pose", ["[NaN, -0.05, 0.004, 180, 0, 0]", "[0.3, -0.05, inf, 180, 0, 0]",
+                                  "[0.3, -0.05, 0.004, 180, 0]"])
+def test_a_non_finite_or_short_board_pose_is_refused_and_nothing_is_written(tmp_path, pose):
+    output = tmp_path / "hand_eye.json"
+    output.write_text('{"kept": true}')  # an earlier calibration
+    with pytest.raises(SystemExit) as raised:
+        run_cli("--mode=board_on_table", camera_option(TABLE_CAMERA, 320, 240), "--sim_board=table",
+                f"--board_pose={pose}", "--frames=1", f"--output={output}")
+    assert "--board_pose: A pose is 6 finite numbers" in str(raised.value.code)
+    assert json.loads(output.read_text()) == {"kept": True}
 
 
 def test_a_residual_over_the_limit_writes_nothing(tmp_path):

@@ -187,7 +187,7 @@ def test_two_processes_writing_the_same_cache_entries_never_corrupt_one(tmp_path
     entries = list(tmp_path.rglob("*.npy"))
     assert len(entries) == 4 and not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
     cache = PointCloudCache(PARAMETERS, CLOUD_SHAPE, root=tmp_path)
-    assert all(cache.get(path.stem) is not None for path in entries)
+    assert all(cache.get(path.name.split(".")[0]) is not None for path in entries)
 
 
 def _observe_this_rank(folder: Path) -> None:

@@ -178,7 +178,9 @@ def test_sim_demos_train_and_lerobot_eval(tmp_path):
         "--env.video_size=128", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}",
     )
     overall = json.loads((tmp_path / "eval" / "eval_info.json").read_text())["overall"]
-    assert overall["n_episodes"] == 2 and 0.0 <= overall["pc_success"] <= 100.0
+    # A 4-step policy in 12-step episodes: the scripted expert needs at least 33 steps to shut the lid (20 seeds,
+    # L0 and L2), so any success here is a success check that passes too easily.
+    assert overall["n_episodes"] == 2 and overall["pc_success"] == 0.0
     assert overall["video_paths"] and all(Path(p).is_file() for p in overall["video_paths"])
     with av.open(overall["video_paths"][0]) as video:  # watchable, not the policy's 64² input
         assert (video.streams.video[0].width, video.streams.video[0].height) == (128, 128)

@@ -53,5 +53,6 @@ def test_lerobot_eval_runs_a_policy_on_the_env(tmp_path):
     assert result.returncode == 0, result.stderr[-4000:]
     info = json.loads((output / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
-    assert 0.0 <= info["overall"]["pc_success"] <= 100.0
+    # An untrained ACT in 8-step episodes (the scripted expert needs at least 33 steps to shut the lid): 0 %.
+    assert info["overall"]["pc_success"] == 0.0
     assert list(output.rglob("*.mp4"))

@@ -82,3 +82,74 @@ def test_push_to_hub_writes_everything_and_loads_back(tmp_path, fake_hub):
     actual = loaded.predict_action_chunk(pre(dict(observation)), noise=noise)
     torch.testing.assert_close(actual, expected)
     assert post(actual[:, 0]).shape == (1, 8)
+
+
+def hub_cache_with(folder: Path, repo_id: str, cache: Path) -> Path:
+    """``folder`` laid out as the Hugging Face cache holds a downloaded snapshot of ``repo_id`` (what
+    ``hf_hub_download`` finds offline): ``models--<owner>--<name>/snapshots/<commit>/`` and ``refs/main``."""
+    commit = "0" * 39 + "1"
+    repo = cache / f"models--{repo_id.replace('/', '--')}"
+    shutil.copytree(folder, repo / "snapshots" / commit)
+    (repo / "refs").mkdir(parents=True)
+    (repo / "refs" / "main").write_text(commit)
+    return cache
+
+
+@pytest.fixture
+def pushed_checkpoint(tmp_path, fake_hub):
+    """A checkpoint pushed through the fake Hub, its dataset, and the local folder the push wrote."""
+    dataset = write_tabletop_dataset(tmp_path / "data", episodes=1, frames=6, size=32)
+    from policy_helpers import small_config
+
+    config = small_config(repo_id=REPO_ID, camera_intrinsics=None, camera_extrinsics=None, num_inference_steps=2)
+    config.input_features = {}
+    policy = make_policy(config, ds_meta=dataset.meta)
+    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
+    policy.push_model_to_hub(TrainPipelineConfig(dataset=DatasetConfig(repo_id="local/vgdp_tabletop"), policy=config))
+    preprocessor.push_to_hub(REPO_ID)
+    postprocessor.push_to_hub(REPO_ID)
+    return fake_hub.hub_root / REPO_ID
+
+
+def test_a_checkpoint_loads_by_hub_repo_id_offline_exactly_as_from_its_folder(tmp_path, pushed_checkpoint,
+                                                                               monkeypatch):
+    import huggingface_hub.constants
+
+    cache = hub_cache_with(pushed_checkpoint, REPO_ID, tmp_path / "hf_cache")
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_CACHE", str(cache))
+    assert huggingface_hub.constants.HF_HUB_OFFLINE  # tests/conftest.py: nothing may reach the network
+    by_id, by_folder = VGDPPolicy.from_pretrained(REPO_ID), VGDPPolicy.from_pretrained(pushed_checkpoint)
+    assert by_id.config == by_folder.config
+    for (name, a), (_, b) in zip(by_id.state_dict().items(), by_folder.state_dict().items(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+    pre_id, post_id = make_pre_post_processors(by_id.config, pretrained_path=REPO_ID)
+    pre_folder, post_folder = make_pre_post_processors(by_folder.config, pretrained_path=str(pushed_checkpoint))
+    frame = LeRobotDataset("local/vgdp_tabletop", root=tmp_path / "data")[3]
+    observation = {k: v for k, v in frame.items() if k.startswith("observation.")}
+    noise = torch.randn(1, by_id.config.horizon, 8)
+    expected = post_folder(by_folder.predict_action_chunk(pre_folder(dict(observation)), noise=noise.clone())[:, 0])
+    torch.testing.assert_close(post_id(by_id.predict_action_chunk(pre_id(dict(observation)), noise=noise)[:, 0]),
+                               expected, rtol=0, atol=0)
+    with pytest.raises(Exception, match="someone/not_there|offline|cache"):  # a repo the cache lacks: no guessing
+        VGDPPolicy.from_pretrained("someone/not_there")
+
+
+@pytest.mark.slow
+def test_lerobot_eval_runs_a_checkpoint_given_by_hub_repo_id_offline(tmp_path, pushed_checkpoint):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    cache = hub_cache_with(pushed_checkpoint, REPO_ID, tmp_path / "hf_cache")
+    output = tmp_path / "eval"
+    result = subprocess.run(
+        [str(Path(sys.executable).parent / "lerobot-eval"), f"--policy.path={REPO_ID}", "--env.type=vgdp_franka",
+         "--env.task=close_box", "--env.image_size=32", "--env.episode_length=4", "--eval.n_episodes=1",
+         "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={output}"],
+        capture_output=True, text=True, timeout=600,
+        env={**os.environ, "HF_HUB_CACHE": str(cache), "HF_HUB_OFFLINE": "1"},
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    overall = json.loads((output / "eval_info.json").read_text())["overall"]
+    assert overall["n_episodes"] == 1 and overall["pc_success"] == 0.0  # 4 steps: the expert needs 33

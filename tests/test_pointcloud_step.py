@@ -183,13 +183,30 @@ def write_wrong_shape(path):
     np.save(path, np.zeros((7, 3), dtype=np.float32))
 
 
+def write_other_points(path):
+    """A valid .npy header and a payload of the right shape, but not the points that were written."""
+    cloud = np.load(path)
+    np.save(path, np.full_like(cloud, 123.0))
+
+
+def write_points_outside_the_box_with_their_digest(path):
+    """A file whose name matches its content (as a buggy writer would leave), with points far outside the box."""
+    from lerobot_vgdp.geometry.cache import cloud_digest
+
+    cloud = np.full_like(np.load(path), 123.0)
+    np.save(path.with_name(f"{path.name.split('.')[0]}.{cloud_digest(cloud)}.npy"), cloud)
+    path.unlink()
+
+
 @pytest.mark.parametrize(
     "corrupt, warning",
     [
         (lambda path: path.write_bytes(b"not a numpy file"), "unreadable"),
         (write_wrong_shape, "expected float32"),
+        (write_other_points, "digest mismatch"),
+        (write_points_outside_the_box_with_their_digest, "outside the crop box"),
     ],
-    ids=["garbage", "wrong-shape"],
+    ids=["garbage", "wrong-shape", "other-points", "outside-the-box"],
 )
 def test_corrupt_cache_file_is_recomputed(monkeypatch, tmp_path, caplog, corrupt, warning):
     monkeypatch.setenv("VGDP_CACHE_DIR", str(tmp_path / "cache"))
@@ -202,7 +219,24 @@ def test_corrupt_cache_file_is_recomputed(monkeypatch, tmp_path, caplog, corrupt
         again = make_pipeline()(dict(batch))["observation.pointcloud"]
     assert len(calls) == 1 and warning in caplog.text
     torch.testing.assert_close(again, first, rtol=0, atol=0)
-    np.testing.assert_array_equal(np.load(cache_file), first[0].numpy())
+    (rewritten,) = (tmp_path / "cache").rglob("*.npy")
+    np.testing.assert_array_equal(np.load(rewritten), first[0].numpy())
+
+
+def test_an_unusable_cache_folder_warns_once_naming_the_variable_and_training_goes_on(monkeypatch, tmp_path,
+                                                                                      caplog):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    monkeypatch.setenv("VGDP_CACHE_DIR", str(blocker / "cache"))  # below a regular file: cannot be created
+    pipeline = make_pipeline()
+    calls = count_computations(monkeypatch)
+    with caplog.at_level(logging.WARNING):
+        for frame in range(3):
+            depth = depth_batch(1, None)
+            batch = {DEPTH_KEY: depth, "index": torch.tensor([frame])}
+            assert torch.isfinite(pipeline(batch)["observation.pointcloud"]).all()
+        pipeline({DEPTH_KEY: depth, "index": torch.tensor([2])})  # the same frame again: from memory
+    assert len(calls) == 1 and caplog.text.count("VGDP_CACHE_DIR") == 1
 
 
 def test_online_empty_frame_is_flagged_not_raised():

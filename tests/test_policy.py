@@ -326,6 +326,32 @@ def test_observations_of_another_shape_are_rejected_naming_key_expected_and_rece
         loaded(raw)
 
 
+def test_non_finite_observations_are_refused_at_inference_naming_the_key_and_depth_may_mark_invalid_pixels(tmp_path):
+    from lerobot.processor import PolicyProcessorPipeline
+
+    from lerobot_vgdp.policy.input_check import NonFiniteInputError
+    from lerobot_vgdp.policy.processor_vgdp import make_vgdp_pre_post_processors
+
+    policy = VGDPPolicy(small_config()).eval()
+    frame = online_frame(training_batch(policy.config, batch_size=1))
+    for key, value in (("observation.state", float("nan")), ("observation.state", float("inf")),
+                       (RGB_KEY, float("nan"))):
+        bad = {k: v.clone() for k, v in frame.items()}
+        bad[key].view(-1)[3] = value
+        policy.reset()
+        with pytest.raises(NonFiniteInputError, match=rf"`{key}` holds NaN or inf \(first at index \[\[0, "):
+            policy.select_action(bad)
+    preprocessor, _ = make_vgdp_pre_post_processors(policy.config)
+    preprocessor.save_pretrained(tmp_path, config_filename="policy_preprocessor.json")
+    loaded = PolicyProcessorPipeline.from_pretrained(tmp_path, config_filename="policy_preprocessor.json")
+    depth = torch.full((1, 32, 32), 800.0)
+    depth[0, :4] = float("nan")  # invalid depth pixels: dropped by the cloud step, not refused
+    raw = {RGB_KEY: torch.rand(3, 32, 32), "observation.images.front_depth": depth, "observation.state": torch.zeros(8)}
+    assert torch.isfinite(loaded(dict(raw))["observation.pointcloud"]).all()
+    with pytest.raises(NonFiniteInputError, match="`observation.state`"):
+        loaded({**raw, "observation.state": torch.tensor([0.0] * 7 + [float("nan")])})
+
+
 def test_training_forwards_draw_from_the_saved_randomness_not_the_global_rng(tmp_path):
     torch.manual_seed(0)
     policy = VGDPPolicy(small_config()).train()

@@ -265,7 +265,8 @@ def test_study_of_a_tiny_checkpoint_through_real_lerobot_eval(tmp_path):
     report = json.loads((study / "report.json").read_text())
     assert report["missing"] == [] and [c["n_episodes"] for c in report["cells"]] == [1, 1]
     summary = report["policies"]["tiny"]["splits"]
-    assert all(0.0 <= summary[split]["mean"] <= 100.0 for split in ("iid", "ood"))
+    # 2 training steps, 10-step episodes (the scripted expert needs at least 33 steps to shut the lid): 0 %.
+    assert all(summary[split]["mean"] == 0.0 for split in ("iid", "ood"))
     for split in ("iid", "ood"):
         overall = json.loads((cell_dir(study / "runs", "tiny", "close_box", 0, split) / "eval_info.json").read_text())
         assert all(Path(path).is_file() for path in overall["overall"]["video_paths"])

@@ -255,15 +255,15 @@ from pathlib import Path
 from lerobot_vgdp.study.processes import exclusive_use, run_logged
 with exclusive_use(Path(sys.argv[1])):
     print("holding", flush=True)
-    child = "import sys, time; open(sys.argv[1], 'w').close(); time.sleep(120)"
+    child = "import os, sys, time; open(sys.argv[1], 'w').write(str(os.getpid())); time.sleep(600)"
     run_logged([sys.executable, "-c", child, sys.argv[1] + "/child_started"], Path(sys.argv[1]) / "child.log",
                "a child", threads=1)
 """
 
 
-def test_a_second_study_on_a_busy_work_dir_is_refused_while_the_first_or_its_subprocess_runs(tmp_path):
+def test_a_second_study_on_a_busy_work_dir_is_refused_and_a_killed_study_takes_its_subprocess_with_it(tmp_path):
     from lerobot_vgdp.cli.study import main
-    from lerobot_vgdp.study.processes import StudyInUseError, exclusive_use
+    from lerobot_vgdp.study.processes import exclusive_use
 
     work = tmp_path / "work"
     holder = subprocess.Popen([sys.executable, "-c", HOLD_THE_LOCK, str(work)], stdout=subprocess.PIPE, text=True,
@@ -275,22 +275,25 @@ def test_a_second_study_on_a_busy_work_dir_is_refused_while_the_first_or_its_sub
                   f"--work-dir={work}", "--threads=1", "--allow-dirty"])
         assert not (tmp_path / "results").exists()  # refused before writing anything
         wait_for(work / "child_started", holder, 60)
-        os.kill(holder.pid, signal.SIGKILL)  # the study dies; the subprocess it started runs on
+        child = int((work / "child_started").read_text())
+        os.kill(holder.pid, signal.SIGKILL)  # no handler runs: the kernel must end the child
         holder.wait()
-        with (pytest.raises(StudyInUseError, match="or by a subprocess it started that is still running"),
-              exclusive_use(work)):
-            pass
+        deadline = time.monotonic() + 60  # the kernel's SIGTERM is immediate; the child sleeps for 600 s otherwise
+        while _alive(child):
+            assert time.monotonic() < deadline, "the killed study's subprocess outlived it"
+            time.sleep(0.05)
     finally:
         os.killpg(holder.pid, signal.SIGKILL)
-    deadline = time.monotonic() + 30
-    while True:  # the kernel drops the lock once the last process holding it is gone
-        try:
-            with exclusive_use(work):
-                assert (work / ".vgdp-study.lock").read_text().startswith(f"pid {os.getpid()},")
-            break
-        except StudyInUseError:
-            assert time.monotonic() < deadline, "the lock outlived every process that held it"
-            time.sleep(0.2)
+    with exclusive_use(work):  # gone with every process that held it
+        assert (work / ".vgdp-study.lock").read_text().startswith(f"pid {os.getpid()},")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}").is_dir() and "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()
 
 
 def test_a_preset_run_from_a_checkout_with_uncommitted_changes_is_refused(tmp_path, monkeypatch, capsys):

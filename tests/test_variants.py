@@ -5,7 +5,7 @@ import json
 
 import pytest
 import torch
-from policy_helpers import online_frame, small_config, training_batch
+from policy_helpers import DEPTH_KEY, RGB_KEY, online_frame, small_config, training_batch
 from torch import nn
 
 from lerobot_vgdp.constants import POINTCLOUD_KEY
@@ -124,3 +124,38 @@ def test_samples_whose_branch_is_dropped_skip_its_encoder_and_change_no_loss_or_
     assert gradients.keys() == reference.keys()
     for name, gradient in reference.items():
         torch.testing.assert_close(gradients[name], gradient, rtol=1e-5, atol=1e-6, msg=name)
+
+
+BRANCH_INPUTS = {"rgb": (RGB_KEY,), "depth": (DEPTH_KEY,), "pointcloud": (POINTCLOUD_KEY,)}
+BRANCH_MODULES = {"rgb": "image_encoder", "depth": "image_encoder", "pointcloud": "point_encoder"}
+
+
+@pytest.mark.parametrize(("encoder", "fusion"), [("vgdp", "cross_attention"), ("vgdp", "concat"), ("vgdp", "early"),
+                                                 ("rgb", "cross_attention"), ("rgbd", "cross_attention"),
+                                                 ("pointcloud", "cross_attention")])
+def test_every_modality_a_variant_reads_steers_its_action(encoder, fusion):
+    """A gradient reaches the parameters of each branch the variant declares, and changing that branch's input
+    (alone) changes the action chunk drawn from the same noise: a branch whose feature is cut off fails both."""
+    torch.manual_seed(0)
+    policy = VGDPPolicy(small_config(encoder=encoder, fusion=fusion, modality_dropout=False, num_inference_steps=2))
+    batch = training_batch(policy.config)
+    policy.train()
+    policy.forward(dict(batch))[0].backward()
+    model = policy.model.observation_encoder
+    for modality in policy.config.encoder_class.modalities:
+        module = getattr(model, BRANCH_MODULES[modality], None) or model.fusion.point_encoder
+        gradients = [p.grad for p in module.parameters() if p.grad is not None]
+        if modality == "depth":  # the RGB-D ResNet's first convolution: the weights of its depth channel
+            gradients = [model.image_encoder.backbone.conv1.weight.grad[:, 3:]]
+        assert gradients and any(g.abs().sum() > 0 for g in gradients), f"no gradient reaches {modality}"
+
+    policy.eval()
+    window = {k: v for k, v in batch.items() if k not in ("action", "action_is_pad")}
+    noise = torch.randn(4, policy.config.horizon, 8, generator=torch.Generator().manual_seed(1))
+    reference = policy.predict_action_chunk(dict(window), noise=noise.clone())
+    for modality in policy.config.encoder_class.modalities:
+        changed = dict(window)
+        for key in BRANCH_INPUTS[modality]:
+            changed[key] = window[key].roll(1, dims=0)  # another sample's input for this branch only
+        moved = (policy.predict_action_chunk(changed, noise=noise.clone()) - reference).abs().max()
+        assert moved > 1e-4, f"the {modality} input does not steer the action of encoder={encoder}/{fusion}"

@@ -68,6 +68,13 @@ class Calibration:
             max_residual_mm: Largest acceptable ``residual_mm``.
             max_residual_deg: Largest acceptable ``residual_deg``.
         """
+        numbers = [*self.camera_to_base.ravel(), self.residual_mm, self.residual_deg, self.reprojection_px]
+        if not all(np.isfinite(numbers)):
+            raise CalibrationError(
+                f"{self.mode} calibration gave non-finite numbers (camera→base {self.camera_to_base.tolist()}, "
+                f"residual {self.residual_mm} mm / {self.residual_deg} deg); nothing was written. Check the inputs "
+                "(--board_pose, the robot's joint readings)."
+            )
         if self.residual_mm <= max_residual_mm and self.residual_deg <= max_residual_deg:
             return
         raise CalibrationError(

@@ -67,8 +67,8 @@ def pose_from_xyz_rpy(pose: list[float]) -> np.ndarray:
     Args:
         pose: Position (m) and fixed-axis roll/pitch/yaw (degrees) of a frame in the base frame.
     """
-    if len(pose) != 6:
-        raise ValueError(f"A pose is [x, y, z, roll, pitch, yaw] (m, degrees); got {len(pose)} values: {pose}.")
+    if len(pose) != 6 or not all(isinstance(v, int | float) and math.isfinite(v) for v in pose):
+        raise ValueError(f"A pose is 6 finite numbers [x, y, z, roll, pitch, yaw] (m, degrees); got {pose}.")
     roll, pitch, yaw = (math.radians(value) for value in pose[3:])
     cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), \
         math.sin(yaw)

@@ -124,6 +124,13 @@ class CalibrateCameraConfig:
             raise ValueError(f"--sim_board must be one of {SIM_BOARD_PLACES} and needs --robot.backend=mujoco.")
         if self.min_poses < 3 or self.num_poses < 1 or self.frames < 1:
             raise ValueError("Need --min_poses >= 3, --num_poses >= 1 and --frames >= 1.")
+        for name in ("board_pose", "sim_board_pose"):  # before the robot is connected, let alone a file written
+            pose = getattr(self, name)
+            if pose is not None:
+                try:
+                    pose_from_xyz_rpy(pose)
+                except ValueError as error:
+                    raise ValueError(f"--{name}: {error}") from error
 
 
 def generated_poses(start: np.ndarray, count: int, spread: float, seed: int) -> list[np.ndarray]:

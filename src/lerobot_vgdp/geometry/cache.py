@@ -1,11 +1,14 @@
 """On-disk + in-memory cache of point clouds computed from dataset frames.
 
-Layout: ``<root>/<parameter digest>/<frame digest[:2]>/<frame digest>.npy``, with a ``params.json`` beside
-the entries saying which step parameters made them. The parameter digest covers everything that changes a
-cloud (intrinsics, crop, N, depth range, unit, colour, the FPS library's version); the frame digest covers
-the frame's content (depth bytes with dtype and shape, the frame's 4x4 extrinsics, the rgb bytes when colour
-is used), so an edited dataset never returns stale clouds. The root is ``$VGDP_CACHE_DIR`` or
-``~/.cache/lerobot_vgdp/pointclouds``; entries are reused across runs.
+Layout: ``<root>/<parameter digest>/<frame digest[:2]>/<frame digest>.<cloud digest>.npy``, with a
+``params.json`` beside the entries saying which step parameters made them. The parameter digest covers everything
+that changes a cloud (intrinsics, crop, N, depth range, unit, colour, the FPS library's version); the frame digest
+covers the frame's content (depth bytes with dtype and shape, the frame's 4x4 extrinsics, the rgb bytes when colour
+is used), so an edited dataset never returns stale clouds; the cloud digest is that of the stored points, so a file
+whose content was damaged after it was written is found out, as is a cloud outside the crop box. Such a file is
+deleted and the cloud recomputed. The root is ``$VGDP_CACHE_DIR`` or ``~/.cache/lerobot_vgdp/pointclouds``; entries
+are reused across runs. A root that cannot be written (a read-only disk, a path below a file) is reported once and
+the clouds are then kept in memory only.
 """
 
 import io
@@ -23,8 +26,10 @@ from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically, write_json_a
 
 CACHE_DIR_ENV = "VGDP_CACHE_DIR"
 DEFAULT_CACHE_DIR = Path("~/.cache/lerobot_vgdp/pointclouds")
-# Bump when the cloud computation changes in a way the parameters do not capture.
-CACHE_FORMAT_VERSION = 1
+# Bump when the cloud computation or the entry format changes in a way the parameters do not capture.
+CACHE_FORMAT_VERSION = 2
+# Points may lie this far outside the crop box (float32 rounding of the base-frame transform).
+BOUNDS_TOLERANCE_M = 1e-4
 
 logger = logging.getLogger(__name__)
 
@@ -52,6 +57,10 @@ def frame_digest(*arrays: np.ndarray | None) -> str:
     return hasher.hexdigest()
 
 
+def cloud_digest(cloud: np.ndarray) -> str:
+    return xxhash.xxh3_64_hexdigest(np.ascontiguousarray(cloud).data)
+
+
 class PointCloudCache:
     """Clouds of one parameter set, kept in an LRU in memory and as ``.npy`` files on disk.
 
@@ -60,6 +69,7 @@ class PointCloudCache:
         cloud_shape: Shape of every cloud, (N, 3) or (N, 6); a file holding anything else counts as corrupt.
         root: Cache root; defaults to ``$VGDP_CACHE_DIR`` or ``~/.cache/lerobot_vgdp/pointclouds``.
         max_memory_bytes: In-memory LRU budget (4096x3 float32 clouds are 48 KiB each).
+        bounds: (2, 3) crop box every cached point must lie in (None: only finiteness is checked).
     """
 
     def __init__(
@@ -68,6 +78,7 @@ class PointCloudCache:
         cloud_shape: tuple[int, ...],
         root: str | Path | None = None,
         max_memory_bytes: int = 512 << 20,
+        bounds: np.ndarray | None = None,
     ):
         self.folder = Path(root or default_cache_root()) / parameters_digest(parameters)
         self.max_memory_bytes = max_memory_bytes
@@ -75,50 +86,77 @@ class PointCloudCache:
         self._memory_bytes = 0
         self._parameters = parameters
         self.cloud_shape = tuple(cloud_shape)
+        self.bounds = None if bounds is None else np.asarray(bounds, dtype=np.float64)
+        self.disk_usable = True
         self.hits = 0
         self.misses = 0
 
-    def path(self, key: str) -> Path:
-        return self.folder / key[:2] / f"{key}.npy"
+    def path(self, key: str, cloud: np.ndarray) -> Path:
+        return self.folder / key[:2] / f"{key}.{cloud_digest(cloud)}.npy"
+
+    def _entries(self, key: str) -> list[Path]:
+        return sorted((self.folder / key[:2]).glob(f"{key}.*.npy"))
 
     def get(self, key: str) -> np.ndarray | None:
-        """The cached cloud, or None when absent or unreadable (a corrupt file is then recomputed and overwritten)."""
+        """The cached cloud, or None when absent or not trustworthy (then it is recomputed and written again)."""
         cloud = self._memory.get(key)
         if cloud is not None:
             self._memory.move_to_end(key)
             self.hits += 1
             return cloud
-        path = self.path(key)
+        for path in self._entries(key):
+            cloud = self._read(path)
+            if cloud is not None:
+                self.hits += 1
+                self._remember(key, cloud)
+                return cloud
+        self.misses += 1
+        return None
+
+    def _read(self, path: Path) -> np.ndarray | None:
+        """An entry's cloud when its content is what was written (digest, shape, dtype, inside the box), else it
+        is deleted."""
         try:
             cloud = np.load(path, allow_pickle=False)
         except FileNotFoundError:
-            self.misses += 1
             return None
         except (OSError, ValueError, EOFError) as error:
-            logger.warning("Point-cloud cache file %s is unreadable (%s); recomputing it.", path, error)
-            self.misses += 1
-            return None
+            return self._discard(path, f"is unreadable ({error})")
         if cloud.shape != self.cloud_shape or cloud.dtype != np.float32:
-            logger.warning(
-                "Point-cloud cache file %s holds a %s %s array, expected float32 %s; recomputing it.",
-                path, cloud.dtype, cloud.shape, self.cloud_shape,
-            )  # fmt: skip
-            self.misses += 1
-            return None
-        self.hits += 1
-        self._remember(key, cloud)
+            return self._discard(path, f"holds a {cloud.dtype} {cloud.shape} array, expected float32 "
+                                       f"{self.cloud_shape}")
+        if cloud_digest(cloud) != path.name.split(".")[1]:
+            return self._discard(path, "holds other points than were written (digest mismatch)")
+        xyz = cloud[:, :3].astype(np.float64)
+        outside = self.bounds is not None and (
+            (xyz < self.bounds[0] - BOUNDS_TOLERANCE_M) | (xyz > self.bounds[1] + BOUNDS_TOLERANCE_M)).any()
+        if outside or not np.isfinite(cloud).all():
+            return self._discard(path, "holds points outside the crop box or non-finite values")
         return cloud
+
+    def _discard(self, path: Path, reason: str) -> None:
+        logger.warning("Point-cloud cache file %s %s; recomputing it.", path, reason)
+        path.unlink(missing_ok=True)
+        return None
 
     def put(self, key: str, cloud: np.ndarray) -> None:
         """Stores a cloud in memory and on disk (temp file + os.replace, so readers never see half a file)."""
         self._remember(key, cloud)
-        path = self.path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if not (self.folder / "params.json").exists():
-            write_json_atomically(self.folder / "params.json", self._parameters)
+        if not self.disk_usable:
+            return
+        path = self.path(key, cloud)
         buffer = io.BytesIO()
         np.save(buffer, cloud, allow_pickle=False)
-        write_bytes_atomically(path, buffer.getbuffer(), durable=False)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if not (self.folder / "params.json").exists():
+                write_json_atomically(self.folder / "params.json", self._parameters)
+            write_bytes_atomically(path, buffer.getbuffer(), durable=False)
+        except OSError as error:
+            self.disk_usable = False
+            logger.warning("The point-cloud cache folder %s cannot be written (%s): training goes on with the "
+                           "clouds kept in memory only. Set $%s to a writable folder to keep them across runs.",
+                           self.folder, error, CACHE_DIR_ENV)
 
     def _remember(self, key: str, cloud: np.ndarray) -> None:
         cloud.flags.writeable = False  # handed out again on every hit

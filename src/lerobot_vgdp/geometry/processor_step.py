@@ -284,7 +284,7 @@ class DepthToPointCloudStep(ObservationProcessorStep):
             return None
         if self._cache is None:
             cloud_shape = (self.num_points, cloud_channels(self.use_color))
-            self._cache = PointCloudCache(self._cache_parameters(), cloud_shape)
+            self._cache = PointCloudCache(self._cache_parameters(), cloud_shape, bounds=self._bounds)
         return self._cache
 
     def _cache_parameters(self) -> dict[str, Any]:

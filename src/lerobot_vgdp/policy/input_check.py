@@ -1,10 +1,13 @@
-"""Observations must have the per-frame shapes a checkpoint was trained on (``config.json`` ``input_features``).
+"""Observations must have the per-frame shapes a checkpoint was trained on (``config.json`` ``input_features``) and
+finite values.
 
 A 96×96 camera into a 64×64 checkpoint, or a 7-wide state into an 8-wide one, would otherwise run silently (the
-ResNet pools any size) or fail deep inside torch. The check runs twice: as the first step of VGDP's preprocessor
-(``vgdp_check_input_shapes``, before normalization, whose statistics would fail first on a wrong state width),
-and in the policy itself for callers that skip the preprocessor. Both raise :class:`InputShapeError` naming the
-key, the expected and the received shape.
+ResNet pools any size) or fail deep inside torch; a NaN in the state would give an all-NaN action, which on a robot
+goes to the controller. The check runs twice: as the first step of VGDP's preprocessor (``vgdp_check_input_shapes``,
+before normalization, whose statistics would fail first on a wrong state width), and in the policy itself for
+callers that skip the preprocessor. Both raise :class:`InputShapeError` naming the key, the expected and the
+received shape, or :class:`NonFiniteInputError` naming the key and where the NaN or inf is. Depth maps are exempt
+from the finiteness check: NaN and inf are how depth marks an invalid pixel (the data contract).
 """
 
 from dataclasses import dataclass, field
@@ -14,11 +17,17 @@ import torch
 from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
 
+from lerobot_vgdp.constants import DEPTH_SUFFIX
+
 CHECKED_TYPES = (FeatureType.VISUAL, FeatureType.STATE, FeatureType.ENV)
 
 
 class InputShapeError(ValueError):
     """An observation whose per-frame shape is not the checkpoint's."""
+
+
+class NonFiniteInputError(ValueError):
+    """An observation (other than a depth map) holding NaN or inf."""
 
 
 def expected_shapes(features: dict[str, PolicyFeature]) -> dict[str, list[int]]:
@@ -27,11 +36,18 @@ def expected_shapes(features: dict[str, PolicyFeature]) -> dict[str, list[int]]:
 
 
 def check_observation_shapes(observation: dict[str, Any], shapes: dict[str, list[int]]) -> None:
-    """Every present key's trailing dimensions must equal its per-frame shape (leading batch/time dims are free)."""
+    """Every present key's trailing dimensions must equal its per-frame shape (leading batch/time dims are free),
+    and every key but a depth map must be finite."""
     for key, shape in shapes.items():
         value = observation.get(key)
         if not isinstance(value, torch.Tensor):
             continue
+        if not key.endswith(DEPTH_SUFFIX) and value.is_floating_point() and not torch.isfinite(value).all():
+            bad = (~torch.isfinite(value)).nonzero()[:3].tolist()
+            raise NonFiniteInputError(
+                f"`{key}` holds NaN or inf (first at index {bad} of a tensor of shape {tuple(value.shape)}): the "
+                "policy refuses to act on it. Check the sensor or the code that fills this observation."
+            )
         received = tuple(value.shape[-len(shape):]) if value.ndim >= len(shape) else tuple(value.shape)
         if received != tuple(shape):
             raise InputShapeError(

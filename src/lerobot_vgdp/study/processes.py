@@ -5,12 +5,14 @@ they wait for a descheduled peer), so the study runs one subprocess at a time an
 MKL / OpenBLAS / llvmpipe threads; a user who works beside a running study passes ``--threads`` below the core count.
 """
 
+import ctypes
 import fcntl
 import os
+import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -41,8 +43,8 @@ def exclusive_use(folder: Path) -> Iterator[None]:
     Two studies on one folder would train into the same checkpoint folders, write into each other's logs or delete
     each other's partial results. The lock is an ``flock`` on ``folder/.vgdp-study.lock``. It belongs to the open
     file, which the subprocesses started meanwhile inherit, so it lasts until the study and every training or
-    evaluation it started have ended: a killed study whose ``lerobot-train`` still runs keeps the folder locked, and
-    one that is gone with all its subprocesses leaves it free.
+    evaluation it started have ended; a study killed outright takes its subprocess with it (:func:`run_logged`), so
+    the folder is free again once that has ended too.
     """
     folder.mkdir(parents=True, exist_ok=True)
     with (folder / LOCK_FILE).open("a+") as lock:
@@ -87,15 +89,33 @@ def log_tail(log_path: Path) -> str:
     return "\n".join(lines[-LOG_TAIL_LINES:])
 
 
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _ends_with(parent: int) -> Callable[[], None] | None:
+    """A ``preexec_fn`` after which the kernel sends the child SIGTERM when ``parent`` dies, even by SIGKILL, which
+    no handler of the parent's can pass on (Linux; elsewhere None: the child runs to its end)."""
+    if not sys.platform.startswith("linux"):
+        return None
+
+    def in_child() -> None:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the parent died before the request was in place
+            os._exit(1)
+
+    return in_child
+
+
 def run_logged(command: list[str], log_path: Path, what: str, threads: int | None, append: bool = False) -> None:
-    """Runs ``command`` with its output in ``log_path``; raises :class:`StudyStepError` quoting the log if it fails."""
+    """Runs ``command`` with its output in ``log_path``; raises :class:`StudyStepError` quoting the log if it fails.
+    The subprocess ends with this process, however this process ends."""
     log_path.parent.mkdir(parents=True, exist_ok=True)
     with log_path.open("a" if append else "w") as log:
         log.write(f"$ {' '.join(command)}\n")
         log.flush()
         returncode = subprocess.run(
             command, stdout=log, stderr=subprocess.STDOUT, env=subprocess_environment(threads),
-            pass_fds=tuple(_held_locks),
+            pass_fds=tuple(_held_locks), preexec_fn=_ends_with(os.getpid()),
         ).returncode
     if returncode != 0:
         raise StudyStepError(f"{what} failed (exit status {returncode}); full log: {log_path}\n{log_tail(log_path)}")
