@@ -49,7 +49,7 @@ class VGDPConfig(PreTrainedConfig):
     Defaults follow the paper (ResNet-18 at the dataset's image size, DP3 encoder on 4096 FPS points,
     Complementarity-Aware Fusion with p=0.2, a 256-d shared space) and Diffusion Policy (horizon 16,
     2 observation steps, 8 executed actions, DDPM training with 100 steps and epsilon prediction, EMA).
-    CPU-sized variants live in `configs/` (smaller UNet, fewer points, smaller images).
+    CPU-sized variants ship as training configs (`vgdp-configs list`: smaller UNet, fewer points, smaller images).
 
     Args:
         n_obs_steps: Observation frames fed to the policy (current and past ones).
@@ -66,8 +66,8 @@ class VGDPConfig(PreTrainedConfig):
             dropping the geometry branch. Never both.
         state_dropout_p: Probability per training sample, independent of the modality dropout, of replacing the
             robot-state feature by a learned absent one. 0 (the paper, which never drops the state): the state
-            is always seen. Above 0 the policy must act from the camera alone on those samples: an experiment on
-            the state dominance the study's reliance diagnostic measures (configs/study/cpu_state_dropout.json).
+            is always seen. Above 0 the policy must act from the camera alone on those samples (the
+            cpu_state_dropout study preset uses it).
         fusion_residual: Residual connections around the cross-attention.
         fusion_dim: Width of the shared space the branches are projected into.
         fusion_num_heads: Attention heads of the cross-attention layer.

@@ -1,42 +1,10 @@
 """Modality reliance: how much a checkpoint's actions change when one input branch is taken away.
 
-For a batch of observation windows, the executed action chunk (the ``n_action_steps`` actions ``select_action``
-runs) is sampled once with every branch present and once with
-one branch removed, from the *same* diffusion noise, so the difference is the branch's effect and not sampling
-spread. A branch is removed the way the policy was trained to live without it:
-
-- a branch that modality dropout removed in training (VGDP's RGB and geometry branches with
-  ``modality_dropout=True``) is replaced by its learned "absent" token — the path a dropped camera takes;
-- the state of a policy trained with ``state_dropout_p > 0`` is replaced by its learned absent feature;
-- any other branch (the state, a single-modality baseline's only camera branch, both branches of VGDP trained
-  without dropout) is replaced by its mean feature over the batch, which keeps the input in the range the
-  network saw while erasing what distinguishes one frame from another.
-
-Reliance of a branch = mean over frames of the RMS difference between the two chunks, in the normalized action
-space (``MIN_MAX`` → [-1, 1], so joints and gripper weigh alike). For scale, ``noise`` is the same distance between
-two chunks sampled from different noise with every branch present: a branch whose reliance is far below it barely
-steers the policy. A branch a variant does not have is ``None``.
-
-``vision`` removes every camera branch at once, each by its mean feature, the same way for every variant: how much
-the actions depend on what the camera sees at all, as against the robot state. It is the number to compare across
-variants: VGDP trained with modality dropout learns to act on either camera branch alone, so removing one (by its
-absent token) can cost little although the policy does use the camera.
-
-``demonstrated`` (:func:`demonstrated_spread`) is the same distance between each demonstrated chunk and
-their mean. On the episodes' first frames, where the robot state is the same for every episode and only the scene
-differs, it is what the camera has to explain: a policy that reads the scene moves its chunk by about as much when
-the camera is replaced by its mean (``vision``); one that ignores it plays the same opening everywhere.
-
-:func:`opening_probe_r2` asks where such a policy loses the scene: whether its camera feature (what the fusion
-hands to the diffusion head) at the episodes' first frames predicts the demonstrated opening chunk linearly
-(ridge regression, leave-one-episode-out R²). A high R² with a low ``vision`` means the encoder sees the scene and
-the head does not act on it.
-
-:func:`condition_scale` measures the other candidate, the size of the condition itself: for the state part and
-the camera part of the vector the diffusion head is conditioned on, the RMS over frames of its norm
-(``magnitude``) and of its deviation from the mean over the frames (``variation``), the part that tells frames
-apart and the only part the head can act on. A camera part whose variation is small next to the state's would be
-outweighed by it however well it encodes the scene.
+The executed action chunk is sampled with every branch present and with one branch removed, from the same diffusion
+noise, and compared (RMS, normalized actions). A branch is removed the way the policy was trained to live without
+it (its absent token or feature where dropout trained one, else its mean feature). ``vision`` removes every camera
+branch at once; :func:`demonstrated_spread`, :func:`opening_probe_r2` and :func:`condition_scale` give the scales
+to read these numbers against. What each number means and how to read it: docs/study.md, "Modality reliance".
 """
 
 from dataclasses import dataclass
