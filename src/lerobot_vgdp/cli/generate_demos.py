@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lerobot_vgdp.constants import DEPTH_KEY, DEPTH_NOISE_NAMES, TASK_NAMES
+from lerobot_vgdp.constants import DEPTH_KEY, DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.franka_conventions import MOTOR_NAMES
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, camera_feature_info, extrinsics_key
 
@@ -185,11 +185,11 @@ def _record(env: "FrankaRGBDEnv", dataset: "LeRobotDataset", episodes: int, seed
     return attempt - kept
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vgdp-generate-demos", description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", required=True, choices=TASK_NAMES)
-    parser.add_argument("--level", type=int, required=True, choices=(0, 1, 2))
-    parser.add_argument("--split", default="iid", choices=("iid", "ood"))
+    parser.add_argument("--level", type=int, required=True, choices=LEVELS)
+    parser.add_argument("--split", default="iid", choices=SPLITS)
     parser.add_argument("--episodes", type=int, required=True)
     parser.add_argument("--root", required=True, help="dataset folder to create (must not exist)")
     parser.add_argument("--image-size", type=int, default=128)
@@ -198,6 +198,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--fps", type=int, default=10, help="control rate = dataset fps")
     parser.add_argument("--depth-noise", default="none", choices=DEPTH_NOISE_NAMES,
                         help="depth-sensor error model of the recorded depth (as --env.depth_noise)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
