@@ -1,6 +1,9 @@
 # The two commands a user needs: `make demo` (set up, then the main job) and `make test`.
 SHELL := /bin/bash
 VENV  ?= .venv
+# LEROBOT=0.6.1 pins that LeRobot release in $(VENV) (default: the newest the plugin supports, 0.7.x); CI runs the
+# default suite on both (.ci/run), e.g. make test VENV=.venv-lerobot06 LEROBOT=0.6.1.
+LEROBOT ?=
 BIN   := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
@@ -17,7 +20,7 @@ $(STAMP): pyproject.toml
 	echo "using $$py ($$($$py --version))"; \
 	[ -x $(BIN)/python ] || $$py -m venv $(VENV)
 	$(BIN)/python -m pip install -q -U pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test]' $(if $(LEROBOT),'lerobot==$(LEROBOT)')
 	touch $(STAMP)
 
 setup: $(STAMP)

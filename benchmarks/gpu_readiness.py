@@ -23,6 +23,7 @@ import policy_speed  # the sibling benchmark's tables
 import torch
 
 from lerobot_vgdp.configs import training_configs
+from lerobot_vgdp.lerobot_compat import no_experiment_tracker
 
 LOG_LINE = re.compile(r"step:(\S+) .*?updt_s:(\S+) data_s:(\S+)")
 # (paper-size run, --tiny run on a CPU)
@@ -66,7 +67,7 @@ def training_throughput(device: str, size: dict, work: Path, tiny: bool) -> None
                    "--dataset.repo_id=local/gpu_readiness", f"--dataset.root={data}",
                    f"--output_dir={work / f'train_{workers}'}", f"--steps={size['steps']}",
                    f"--batch_size={size['batch_size']}", f"--num_workers={workers}", "--log_freq=1",
-                   f"--save_freq={size['steps']}", "--env_eval_freq=0", "--wandb.enable=false",
+                   f"--save_freq={size['steps']}", "--env_eval_freq=0", *no_experiment_tracker(),
                    f"--policy.device={device}", f"--policy.num_points={size['num_points']}",
                    f"--env.image_size={size['image_size']}"]
         if tiny:

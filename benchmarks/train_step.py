@@ -23,10 +23,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))
-from lerobot_vgdp.study.preset import load_preset  # noqa: E402
+from lerobot_vgdp.lerobot_compat import no_experiment_tracker
+from lerobot_vgdp.study.preset import load_preset
 
+REPO = Path(__file__).resolve().parents[1]
 # The last commit before the training speed-up (frame cache, fused Adam, skipped dropped branches).
 DEFAULT_BASELINE = "9d7fc36"
 LOG_LINE = re.compile(r"step:(\S+) .*?loss:(\S+) .*?updt_s:(\S+) data_s:(\S+)")
@@ -43,6 +43,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--skip", type=int, default=6, help="first steps of each run left out")
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--compile", action="store_true",
+                        help="also measure the working tree with --policy.compile_model=true (a third side)")
     return parser.parse_args(argv)
 
 
@@ -68,15 +70,16 @@ def ensure_dataset(args: argparse.Namespace, preset) -> Path:
     return root
 
 
-def train_command(preset, policy: str, dataset: Path, output: Path, steps: int) -> list[str]:
+def train_command(preset, policy: str, dataset: Path, output: Path, steps: int,
+                  extra: tuple[str, ...] = ()) -> list[str]:
     spec, train = preset.policies[policy], preset.train
     return [
         str(Path(sys.executable).parent / "lerobot-train"), f"--config_path={spec.config}",
         "--dataset.repo_id=local/bench_train_step", f"--dataset.root={dataset}", f"--output_dir={output}",
         f"--steps={steps}", f"--batch_size={train.batch_size}", f"--seed={train.seed}", f"--save_freq={steps}",
-        "--log_freq=1", f"--num_workers={train.num_workers}", "--env_eval_freq=0", "--wandb.enable=false",
+        "--log_freq=1", f"--num_workers={train.num_workers}", "--env_eval_freq=0", *no_experiment_tracker(),
         f"--policy.device={preset.device}", "--policy.push_to_hub=false", "--env.task=close_box", "--env.level=2",
-        f"--env.image_size={preset.demos.image_size}", *train.args, *spec.args,
+        f"--env.image_size={preset.demos.image_size}", *train.args, *spec.args, *extra,
     ]
 
 
@@ -107,7 +110,9 @@ def main(argv: list[str] | None = None) -> None:
     preset = load_preset(args.preset)
     args.work_dir.mkdir(parents=True, exist_ok=True)
     dataset = ensure_dataset(args, preset)
-    sides = {"before": baseline_tree(args.baseline_ref, args.work_dir), "after": REPO}
+    sides = {"before": (baseline_tree(args.baseline_ref, args.work_dir), ()), "after": (REPO, ())}
+    if args.compile:
+        sides["after, compiled"] = (REPO, ("--policy.compile_model=true",))
     cache = Path(tempfile.mkdtemp(prefix="cache-", dir=args.work_dir))
     outputs = args.work_dir / "runs"
     print(f"# preset {preset.name}: batch {preset.train.batch_size}, {args.threads} threads, dataset {dataset}; "
@@ -119,9 +124,10 @@ def main(argv: list[str] | None = None) -> None:
         run_training(warm, outputs / "warmup", args.threads, REPO, cache)  # fills the point-cloud cache
         rows = {side: [] for side in sides}
         for _ in range(args.rounds):
-            for side, source in sides.items():
-                command = train_command(preset, policy, dataset, outputs / side, args.steps)
-                rows[side].append(run_training(command, outputs / side, args.threads, source, cache))
+            for side, (source, extra) in sides.items():
+                output = outputs / side.replace(", ", "_")
+                command = train_command(preset, policy, dataset, output, args.steps, extra)
+                rows[side].append(run_training(command, output, args.threads, source, cache))
         measured = {side: summary([r for run in runs for r in run], args.skip) for side, runs in rows.items()}
         losses = {side: [r["loss"] for r in runs[0]] for side, runs in rows.items()}
         results[policy] = {"measured": measured, "loss_first_round": losses}
@@ -129,6 +135,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{policy:5s} data_s {before['data_s']:.3f} → {after['data_s']:.3f}   updt_s {before['updt_s']:.3f} → "
               f"{after['updt_s']:.3f}   total {before['total_s']:.3f} → {after['total_s']:.3f} s/step   "
               f"ratio {before['total_s'] / after['total_s']:.2f}x")
+        if "after, compiled" in measured:
+            compiled = measured["after, compiled"]
+            print(f"      compiled: data_s {compiled['data_s']:.3f}, updt_s {compiled['updt_s']:.3f}, total "
+                  f"{compiled['total_s']:.3f} s/step, ratio to eager {after['total_s'] / compiled['total_s']:.2f}x")
         gap = max(abs(a - b) for a, b in zip(losses["before"], losses["after"], strict=True))
         print(f"      loss per step, same seed: before {losses['before'][:8]}...; after {losses['after'][:8]}...; "
               f"largest difference {gap:.3f} over {len(losses['after'])} steps")

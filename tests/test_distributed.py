@@ -27,6 +27,7 @@ from safetensors.torch import load_file
 from tabletop_dataset import write_tabletop_dataset
 
 from lerobot_vgdp.geometry.cache import PointCloudCache
+from lerobot_vgdp.lerobot_compat import no_experiment_tracker
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
 BIN = Path(sys.executable).parent
@@ -41,7 +42,7 @@ STEPS, BATCH = 3, 2  # 3 steps x 2 ranks x 2 samples = the 12 frames: one epoch,
 TRAIN_ARGS = [
     "--policy.type=vgdp", "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.down_dims=[32,64]",
     "--policy.num_points=256", f"--dataset.repo_id={REPO_ID}", f"--batch_size={BATCH}", "--num_workers=0",
-    "--log_freq=1",
+    "--log_freq=1", *no_experiment_tracker(),
 ]
 
 
@@ -115,7 +116,8 @@ def test_two_cpu_ranks_train_one_checkpoint_a_single_process_run_loads(tmp_path,
     assert ema.keys() == raw.keys() and all(torch.isfinite(v.float()).all() for v in saved.values())
     assert any(not torch.equal(ema[key], raw[key]) for key in raw)  # the EMA lags the trained weights
     state = json.loads((checkpoints / "last" / "training_state" / "training_step.json").read_text())
-    assert state == {"step": STEPS, "num_processes": 2, "batch_size": BATCH}
+    processes = state.get("num_processes", state.get("dp_world_size"))  # LeRobot 0.6.1 / 0.7 name it so
+    assert (state["step"], processes, state["batch_size"]) == (STEPS, 2, BATCH)
 
     # The same files a single-process run writes, and they load and act the same way.
     env_single = {**env, "VGDP_CACHE_DIR": str(tmp_path / "single_cache")}

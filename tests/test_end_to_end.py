@@ -20,6 +20,7 @@ from safetensors.torch import load_file, save_file
 from tabletop_dataset import DEPTH_KEY, write_tabletop_dataset
 
 from lerobot_vgdp.constants import POINTCLOUD_KEY
+from lerobot_vgdp.lerobot_compat import is_lerobot_07, no_experiment_tracker
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 from lerobot_vgdp.policy.offline import (
     action_errors,
@@ -32,7 +33,7 @@ from lerobot_vgdp.policy.offline import (
 
 BIN = Path(sys.executable).parent
 CPU_POLICY = ["--policy.device=cpu", "--policy.push_to_hub=false", "--policy.down_dims=[32,64]",
-              "--policy.num_points=256"]
+              "--policy.num_points=256", *no_experiment_tracker()]
 
 
 def run_cli(command: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
@@ -183,7 +184,9 @@ def test_sim_demos_train_and_lerobot_eval(tmp_path):
     assert overall["n_episodes"] == 2 and overall["pc_success"] == 0.0
     assert overall["video_paths"] and all(Path(p).is_file() for p in overall["video_paths"])
     with av.open(overall["video_paths"][0]) as video:  # watchable, not the policy's 64² input
-        assert (video.streams.video[0].width, video.streams.video[0].height) == (128, 128)
+        # LeRobot 0.7 records the observation itself (64²) and ignores the env's render(): --env.video_size is 0.6's
+        assert (video.streams.video[0].width, video.streams.video[0].height) == ((64, 64) if is_lerobot_07() else
+                                                                                 (128, 128))
 
     # The same checkpoint on a camera of another resolution: a clear error, not a silent run.
     result = subprocess.run(

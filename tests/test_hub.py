@@ -4,6 +4,8 @@
 is then loaded back with `from_pretrained` and the processors, exactly as a user would after a download.
 """
 
+import dataclasses
+import importlib
 import shutil
 from pathlib import Path
 from types import SimpleNamespace
@@ -45,8 +47,11 @@ class FakeHubApi:
 @pytest.fixture
 def fake_hub(tmp_path, monkeypatch):
     api = FakeHubApi(tmp_path / "hub")
-    monkeypatch.setattr("lerobot.policies.pretrained.HfApi", lambda *a, **k: api)
-    monkeypatch.setattr("lerobot.utils.hub.HfApi", lambda *a, **k: api)
+    # Where LeRobot 0.6.1 (the first two) and 0.7 (the last two) reach the Hub client.
+    for owner in ("lerobot.policies.pretrained", "lerobot.utils.hub", "lerobot.common.train_utils"):
+        module = importlib.import_module(owner)
+        if hasattr(module, "HfApi"):
+            monkeypatch.setattr(module, "HfApi", lambda *a, **k: api)
     monkeypatch.setattr(ModelCard, "validate", lambda self, *a, **k: None)  # it POSTs to the Hub
     return api
 
@@ -119,7 +124,8 @@ def test_a_checkpoint_loads_by_hub_repo_id_offline_exactly_as_from_its_folder(tm
     monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_CACHE", str(cache))
     assert huggingface_hub.constants.HF_HUB_OFFLINE  # tests/conftest.py: nothing may reach the network
     by_id, by_folder = VGDPPolicy.from_pretrained(REPO_ID), VGDPPolicy.from_pretrained(pushed_checkpoint)
-    assert by_id.config == by_folder.config
+    assert dataclasses.replace(by_id.config, pretrained_path=None) == dataclasses.replace(by_folder.config,
+                                                                                          pretrained_path=None)
     for (name, a), (_, b) in zip(by_id.state_dict().items(), by_folder.state_dict().items(), strict=True):
         torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
     pre_id, post_id = make_pre_post_processors(by_id.config, pretrained_path=REPO_ID)

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_vgdp.cli.study import main
+from lerobot_vgdp.lerobot_compat import no_experiment_tracker
 from lerobot_vgdp.study import CellResult, StudyCellError, StudyConfig, build_report, load_results, run_study
 from lerobot_vgdp.study.layout import cell_dir
 from lerobot_vgdp.study.readme import begin_marker, end_marker
@@ -251,6 +252,7 @@ def test_study_of_a_tiny_checkpoint_through_real_lerobot_eval(tmp_path):
                     f"--root={tmp_path / 'demos'}", "--image-size=64"], check=True, capture_output=True, timeout=300)
     subprocess.run(
         [str(bin_dir / "lerobot-train"), "--policy.type=vgdp", "--policy.device=cpu", "--policy.push_to_hub=false",
+         *no_experiment_tracker(),
          "--policy.down_dims=[32,64]", "--policy.num_points=256", "--dataset.repo_id=local/study",
          f"--dataset.root={tmp_path / 'demos'}", "--steps=2", "--batch_size=4", "--num_workers=0", "--save_freq=2",
          f"--output_dir={tmp_path / 'train'}"],

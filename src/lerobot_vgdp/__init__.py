@@ -30,12 +30,20 @@ def register() -> None:
     from lerobot_vgdp.envs import configs as _env_configs  # noqa: F401  (vgdp_franka + its env processor step)
     from lerobot_vgdp.geometry import depth as _depth_step  # noqa: F401  (vgdp_depth_to_metres)
     from lerobot_vgdp.geometry import processor_step as _processor_step  # noqa: F401  (vgdp_depth_to_pointcloud)
+    from lerobot_vgdp.lerobot_compat import install_model_card_section
     from lerobot_vgdp.policy import configuration_vgdp as _policy_config  # noqa: F401  (vgdp, vgdp_adam)
     from lerobot_vgdp.policy import input_check as _input_check  # noqa: F401  (vgdp_check_input_shapes)
     from lerobot_vgdp.robots.franka import config_franka as _robot_config  # noqa: F401  (franka)
     from lerobot_vgdp.teleoperators.gello import config_gello as _teleop_config  # noqa: F401  (gello)
 
+    install_model_card_section(_model_card_section)
     _registered = True
+
+
+def _model_card_section(config) -> str:
+    from lerobot_vgdp.policy.modeling_vgdp import model_card_section  # the network code loads only for a card
+
+    return model_card_section(config)
 
 
 def __getattr__(name: str):

@@ -23,6 +23,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_vgdp.lerobot_compat import no_experiment_tracker
+
 OUTPUT_ROOT = Path("outputs/demo")
 OFFLINE_FRAMES = 64
 EVAL_SEED = 1_000_000
@@ -70,6 +72,7 @@ def run(*command: str) -> None:
 def train_command(settings: DemoSettings, dataset: Path, output: Path) -> list[str]:
     return [
         "lerobot-train", "--policy.type=vgdp", "--policy.device=cpu", "--policy.push_to_hub=false",
+        *no_experiment_tracker(),
         "--policy.down_dims=[64,128,256]", f"--policy.num_points={settings.num_points}",
         f"--policy.optimizer_lr={settings.learning_rate}", f"--policy.scheduler_warmup_steps={settings.warmup_steps}",
         "--policy.prediction_type=sample",

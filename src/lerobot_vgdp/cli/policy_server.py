@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_vgdp.lerobot_compat import is_lerobot_07
+
 POLICY_TYPE = "vgdp"
 IMAGES_PREFIX = "observation.images."
 INSTALL_HINT = "pip install 'lerobot_policy_vgdp[server]'"
@@ -113,8 +115,17 @@ def enable_vgdp_serving() -> None:
         policy_server.raw_observation_to_observation = with_integer_depth(policy_server.raw_observation_to_observation)
 
 
+LEROBOT_07_MESSAGE = (
+    "vgdp-policy-server serves LeRobot 0.6's async inference, which LeRobot 0.7 removed. With LeRobot 0.7 run the "
+    "policy on the robot's computer (lerobot-rollout --policy.path=... --robot.type=franka ...): LeRobot 0.7's "
+    "remote inference (lerobot-policy-server) cannot carry a depth map from the robot yet (docs/real_robot.md)."
+)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Parses LeRobot's ``PolicyServerConfig`` flags and runs LeRobot's ``serve()`` with VGDP enabled."""
+    if is_lerobot_07():
+        raise SystemExit(f"vgdp-policy-server: {LEROBOT_07_MESSAGE}")
     enable_vgdp_serving()
     import draccus
     from lerobot.async_inference.configs import PolicyServerConfig

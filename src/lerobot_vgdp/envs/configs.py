@@ -13,7 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.configs import FeatureType, PipelineFeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.processor import ObservationProcessorStep, PolicyProcessorPipeline, ProcessorStepRegistry
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
@@ -22,7 +22,8 @@ from lerobot_vgdp.constants import CAMERA, DEPTH_KEY, check_env_arguments
 from lerobot_vgdp.geometry.camera import extrinsics_key
 from lerobot_vgdp.geometry.depth import depth_to_millimetres
 
-GYM_ID = "vgdp/FrankaRGBD-v0"
+# The namespace is a module that registers the id when imported: LeRobot 0.7's env workers import it by that name.
+GYM_ID = "lerobot_policy_vgdp/FrankaRGBD-v0"
 DEPTH_ENV_KEY = f"{CAMERA}_depth"
 EXTRINSICS_ENV_KEY = f"{CAMERA}_extrinsics"
 
@@ -69,6 +70,15 @@ class EnvDepthToImageStep(ObservationProcessorStep):
         return {"camera": self.camera, "output_unit": self.output_unit}
 
     def transform_features(self, features):
+        # LeRobot 0.7 admits a checkpoint on what the env processors produce (envs/utils.py validate_checkpoint):
+        # announce observation.<cam>_depth (H, W, 1) as observation.images.<cam>_depth (1, H, W), VISUAL.
+        observation = features.get(PipelineFeatureType.OBSERVATION)
+        source = f"observation.{self.camera}_depth"
+        if observation is not None and source in observation:
+            shape = tuple(observation.pop(source).shape)
+            if len(shape) == 3 and shape[-1] == 1:
+                shape = (1, *shape[:2])
+            observation[f"{OBS_IMAGES}.{self.camera}_depth"] = PolicyFeature(type=FeatureType.VISUAL, shape=shape)
         return features
 
 

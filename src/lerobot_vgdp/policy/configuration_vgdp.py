@@ -1,6 +1,6 @@
 """Configuration of the Visual-Geometry Diffusion Policy (policy type ``vgdp``)."""
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import torch
 from lerobot.configs.policies import PreTrainedConfig
@@ -189,6 +189,10 @@ class VGDPConfig(PreTrainedConfig):
     optimizer_weight_decay: float = 1e-6
     scheduler_name: str = "cosine"
     scheduler_warmup_steps: int = 500
+    if "dtype" not in {f.name for f in fields(PreTrainedConfig)}:
+        # LeRobot 0.7 saves its base config's `dtype` in config.json; 0.6.1 knows no such field and would refuse
+        # to load those checkpoints without this one (always None here: the weights are stored in float32).
+        dtype: str | None = None
 
     def __post_init__(self):
         super().__post_init__()

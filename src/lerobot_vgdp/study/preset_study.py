@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
+from lerobot_vgdp.lerobot_compat import no_experiment_tracker
 from lerobot_vgdp.study.commands import lerobot_eval_command
 from lerobot_vgdp.study.demonstrations import Demonstrations, noise_args, repo_id
 from lerobot_vgdp.study.layout import (
@@ -181,7 +182,7 @@ class PresetStudy:
             f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.train.steps}",
             f"--batch_size={p.train.batch_size}", f"--seed={run.seed}", f"--save_freq={p.train.save_freq}",
             f"--log_freq={p.train.log_freq}", f"--num_workers={p.train.num_workers}", "--env_eval_freq=0",
-            "--wandb.enable=false", f"--policy.device={p.device}", "--policy.push_to_hub=false",
+            *no_experiment_tracker(), f"--policy.device={p.device}", "--policy.push_to_hub=false",
             f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
             *noise_args("--env.depth_noise", run.depth_noise), *p.train.args, *policy.args,
         ]

@@ -1,0 +1,48 @@
+"""The differences between the LeRobot releases the plugin supports (0.6.1 and 0.7.x), in one place.
+
+Everything else the plugin uses has the same name, signature and behaviour in both. Reading the version is light
+(package metadata, no import of LeRobot), so the command-line tools can build LeRobot command lines with it.
+"""
+
+import functools
+import importlib.metadata
+
+from packaging.version import Version
+
+
+def lerobot_version() -> Version:
+    return Version(importlib.metadata.version("lerobot"))
+
+
+def is_lerobot_07() -> bool:
+    return lerobot_version() >= Version("0.7")
+
+
+def no_experiment_tracker() -> list[str]:
+    """The ``lerobot-train`` flag that keeps a run off the experiment tracker: 0.6 logs to Weights & Biases when
+    asked, 0.7 to Trackio by default (and may push to a Hugging Face Space), and each refuses the other's flag."""
+    return ["--trackio.enable=false"] if is_lerobot_07() else ["--wandb.enable=false"]
+
+
+def install_model_card_section(section) -> None:
+    """On 0.7, where the Hub model card is written by ``lerobot.common.train_utils.generate_model_card`` instead of
+    the policy's own ``generate_model_card``, appends ``section(config)`` to the card of every VGDP checkpoint.
+    On 0.6 the policy's method does it (``modeling_vgdp``); nothing is installed."""
+    if not is_lerobot_07():
+        return
+    from lerobot.common import train_utils
+
+    if getattr(train_utils.generate_model_card, "vgdp_section", False):
+        return
+    lerobot_card = train_utils.generate_model_card
+
+    @functools.wraps(lerobot_card)
+    def generate_model_card(*args, **kwargs):
+        card = lerobot_card(*args, **kwargs)
+        config = next((value for value in (*args, *kwargs.values()) if getattr(value, "type", None) == "vgdp"), None)
+        if config is not None:
+            card.text = card.text + section(config)
+        return card
+
+    generate_model_card.vgdp_section = True
+    train_utils.generate_model_card = generate_model_card
