@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from lerobot_vgdp.calibration.board import BoardSpec, detect_board
+from lerobot_vgdp.calibration.procedure import generated_poses
 from lerobot_vgdp.calibration.transforms import franka_flange_pose, transform_error
 from lerobot_vgdp.cameras.configs import MujocoRGBDCameraConfig
 from lerobot_vgdp.cameras.rgbd_camera import load_extrinsics
-from lerobot_vgdp.cli.calibrate_camera import generated_poses, main
+from lerobot_vgdp.cli.calibrate_camera import main
 from lerobot_vgdp.franka_conventions import HOME_QPOS, JOINT_LIMITS
 from lerobot_vgdp.geometry.camera import look_at_extrinsics
 from lerobot_vgdp.geometry.depth import to_metres

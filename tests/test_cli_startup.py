@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-LIGHT_HELP = ["set_camera", "generate_demos", "study", "reliance", "viz", "demo"]
+LIGHT_HELP = ["set_camera", "generate_demos", "study", "reliance", "viz", "demo", "calibrate_camera", "policy_server",
+              "configs"]
 PROBE = """
 import sys
 sys.argv = ["vgdp", *{argv!r}]
@@ -44,3 +45,13 @@ def test_a_whole_set_camera_run_imports_no_torch(tmp_path):
     assert imported_heavy("set_camera", argv) == []
     info = json.loads((root / "meta" / "info.json").read_text())
     assert info["features"]["observation.images.front_depth"]["info"]["camera_intrinsics"]["width"] == 4
+
+
+def test_calibrate_camera_help_lists_every_config_flag(capsys):
+    from lerobot_vgdp.cli import calibrate_camera
+
+    assert calibrate_camera.main(["--help"]) == 0
+    printed = capsys.readouterr().out
+    for flag in ("--robot:", "--mode:", "--num_poses:", "--max_residual_mm:", "--sim_board_pose:"):
+        assert flag in printed, printed
+    assert "--print_board=board.pdf" in printed  # the usage examples come first

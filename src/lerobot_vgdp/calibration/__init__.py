@@ -1,6 +1,7 @@
 """Camera → robot-base calibration with a ChArUco board (``vgdp-calibrate-camera``).
 
-Pure numpy + OpenCV: never imports ``lerobot_vgdp.policy``, ``lerobot_vgdp.envs`` or ``lerobot_vgdp.sim``, so the
+The board, the solvers and the transforms are pure numpy + OpenCV; ``procedure`` drives a LeRobot robot through
+the board poses. None imports ``lerobot_vgdp.policy``, ``lerobot_vgdp.envs`` or ``lerobot_vgdp.sim``, so the
 real-robot path needs no simulator; the simulated board (``lerobot_vgdp.sim.calibration_board``) imports this.
 """
 

@@ -27,13 +27,16 @@ compute the point cloud) is LeRobot's ``serve()`` as shipped.
 
 import contextlib
 import functools
+import sys
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from lerobot_vgdp.cli import help_requested, print_light_help
 from lerobot_vgdp.lerobot_compat import is_lerobot_07
 
+PROG = "vgdp-policy-server"
 POLICY_TYPE = "vgdp"
 IMAGES_PREFIX = "observation.images."
 INSTALL_HINT = "pip install 'lerobot_policy_vgdp[server]'"
@@ -124,6 +127,10 @@ LEROBOT_07_MESSAGE = (
 
 def main(argv: list[str] | None = None) -> None:
     """Parses LeRobot's ``PolicyServerConfig`` flags and runs LeRobot's ``serve()`` with VGDP enabled."""
+    argv = sys.argv[1:] if argv is None else argv
+    if help_requested(argv):  # LeRobot's own --help imports torch: the usage above names every flag
+        print_light_help(PROG, __doc__)
+        return
     if is_lerobot_07():
         raise SystemExit(f"vgdp-policy-server: {LEROBOT_07_MESSAGE}")
     enable_vgdp_serving()
