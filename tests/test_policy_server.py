@@ -191,6 +191,27 @@ def test_integer_depth_passes_lerobots_conversion_unchanged():
         with_integer_depth(raw_observation_to_observation)(raw, features, small)
 
 
+def test_a_missing_checkpoint_folder_is_named_by_the_server(tmp_path):
+    """LeRobot's own ``SendPolicyInstructions``, with the gRPC layer replaced by its request and peer objects."""
+    import pickle
+    from types import SimpleNamespace
+
+    from lerobot.async_inference.configs import PolicyServerConfig
+    from lerobot.async_inference.helpers import RemotePolicyConfig
+    from lerobot.async_inference.policy_server import PolicyServer
+
+    from lerobot_vgdp.cli.policy_server import enable_vgdp_serving
+
+    enable_vgdp_serving()
+    missing = tmp_path / "outputs" / "train" / "checkpoints" / "last" / "pretrained_model"
+    specs = RemotePolicyConfig(policy_type="vgdp", pretrained_name_or_path=str(missing), lerobot_features={},
+                               actions_per_chunk=ACTIONS_PER_CHUNK)
+    server = PolicyServer(PolicyServerConfig(host="127.0.0.1", port=_free_port(), fps=FPS))
+    context = SimpleNamespace(peer=lambda: "ipv4:127.0.0.1:1")
+    with pytest.raises(FileNotFoundError, match=re.escape(f"No such checkpoint folder: `{missing}`")):
+        server.SendPolicyInstructions(SimpleNamespace(data=pickle.dumps(specs)), context)
+
+
 @pytest.mark.slow  # two processes importing LeRobot, then a live control loop: over a minute
 @pytest.mark.timeout(240)
 def test_robot_client_drives_the_simulated_franka_through_vgdp_policy_server(tmp_path):

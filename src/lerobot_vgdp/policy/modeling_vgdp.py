@@ -11,7 +11,9 @@ schedule) is updated in `update()`, which LeRobot's trainer calls after every op
 
 import copy
 import logging
+import re
 from collections import deque
+from pathlib import Path
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
@@ -76,6 +78,10 @@ class VGDPModel(nn.Module):
             module.compile(mode=mode)
 
 
+# What the Hub accepts as a model id: `name` or `namespace/name` (anything else can only be a local path).
+HUB_REPO_ID = re.compile(r"[\w.-]+(/[\w.-]+)?")
+
+
 class VGDPPolicy(PreTrainedPolicy):
     """VGDP and its baselines/ablations (selected by `VGDPConfig.encoder` / `fusion` / switches)."""
 
@@ -97,6 +103,19 @@ class VGDPPolicy(PreTrainedPolicy):
         self._reported_missing: set[str] = set()
         self._input_shapes = expected_shapes(config.input_features)
         self.reset()
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path: str | Path, *args, **kwargs) -> "VGDPPolicy":
+        """LeRobot's loader; a local path that does not exist is named as such (LeRobot would pass it to the Hub,
+        which answers that it is no valid repo id)."""
+        reference = str(pretrained_name_or_path)
+        if not Path(reference).expanduser().exists() and not HUB_REPO_ID.fullmatch(reference):
+            raise FileNotFoundError(
+                f"No such checkpoint folder: `{reference}` (expected a folder holding config.json and "
+                "model.safetensors, e.g. outputs/train/<run>/checkpoints/last/pretrained_model, or a Hub repo id "
+                "`user/name`)."
+            )
+        return super().from_pretrained(pretrained_name_or_path, *args, **kwargs)
 
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
