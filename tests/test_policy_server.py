@@ -191,8 +191,9 @@ def test_integer_depth_passes_lerobots_conversion_unchanged():
         with_integer_depth(raw_observation_to_observation)(raw, features, small)
 
 
-def test_a_missing_checkpoint_folder_is_named_by_the_server(tmp_path):
+def test_a_missing_checkpoint_folder_is_named_by_the_server(tmp_path, monkeypatch):
     """LeRobot's own ``SendPolicyInstructions``, with the gRPC layer replaced by its request and peer objects."""
+    monkeypatch.chdir(tmp_path)  # the server writes its log file into ./logs
     import pickle
     from types import SimpleNamespace
 
