@@ -1,4 +1,5 @@
-"""The README results section: where VGDP does not win, leads the episodes cannot resolve, the marked block."""
+"""The README results section: where VGDP does not win, leads the episodes cannot resolve (Fisher's exact test),
+the marked block."""
 
 import pytest
 
@@ -22,11 +23,19 @@ def report_of(successes: dict[tuple[str, str], float], episodes: int = 50) -> di
 def test_losses_and_unresolved_leads_are_told_apart():
     report = report_of({("vgdp", "iid"): 90.0, ("dp", "iid"): 86.0, ("vgdp", "ood"): 40.0, ("dp", "ood"): 96.0,
                         ("dp3", "iid"): 20.0})
-    assert where_vgdp_does_not_win(report) == ["- close_box L0 OOD: **dp 96 %** ≥ vgdp 40 % (a clear difference)"]
-    # 90 vs 86 of 50 overlaps; 90 vs 20 does not and is not mentioned.
+    assert where_vgdp_does_not_win(report) == [
+        "- close_box L0 OOD: **dp 96 %** ≥ vgdp 40 % (Fisher p < 0.001: a clear difference)"]
+    # 90 vs 86 of 50 is not resolved; 90 vs 20 is, and is not mentioned.
     assert unresolved_vgdp_leads(report) == [
-        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %), but the 95 % intervals overlap: the episodes per "
+        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %, p = 0.76), but at Fisher p ≥ 0.05 the episodes per "
         "cell do not resolve these differences."]
+
+
+def test_a_difference_fishers_test_resolves_is_clear_though_the_intervals_overlap():
+    # results/cpu's close_box L2 OOD: dp3 82 (69-90) against vgdp 60 (46-72), Fisher p = 0.027.
+    report = report_of({("vgdp", "ood"): 60.0, ("dp3", "ood"): 82.0})
+    assert where_vgdp_does_not_win(report) == [
+        "- close_box L0 OOD: **dp3 82 %** ≥ vgdp 60 % (Fisher p = 0.027: a clear difference)"]
 
 
 def test_a_clean_sheet_is_scoped_and_every_unresolved_lead_names_its_baseline():
@@ -35,15 +44,15 @@ def test_a_clean_sheet_is_scoped_and_every_unresolved_lead_names_its_baseline():
     assert where_vgdp_does_not_win(report, study_complete=False) == [
         "- nowhere in the cells measured so far: vgdp has the highest success in every cell."]
     assert unresolved_vgdp_leads(report) == [
-        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %); over dp in close_box L0 OOD (90 vs 84 %), but the "
-        "95 % intervals overlap: the episodes per cell do not resolve these differences."]
+        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %, p = 0.76); over dp in close_box L0 OOD (90 vs 84 %, "
+        "p = 0.55), but at Fisher p ≥ 0.05 the episodes per cell do not resolve these differences."]
 
 
-def test_a_tie_is_not_a_win_and_overlapping_losses_say_so():
+def test_a_tie_is_not_a_win_and_unresolved_losses_say_so():
     report = report_of({("vgdp", "iid"): 80.0, ("dp", "iid"): 80.0, ("vgdp", "ood"): 70.0, ("dp3", "ood"): 74.0})
     assert where_vgdp_does_not_win(report) == [
-        "- close_box L0 IID: **dp 80 %** ≥ vgdp 80 % (the 95 % intervals overlap)",
-        "- close_box L0 OOD: **dp3 74 %** ≥ vgdp 70 % (the 95 % intervals overlap)",
+        "- close_box L0 IID: **dp 80 %** ≥ vgdp 80 % (Fisher p = 1.000: not resolved by these episodes)",
+        "- close_box L0 OOD: **dp3 74 %** ≥ vgdp 70 % (Fisher p = 0.824: not resolved by these episodes)",
     ]
     assert unresolved_vgdp_leads(report) == []
     assert where_vgdp_does_not_win(report_of({("vgdp", "iid"): 50.0})) == ["- no other policy has been measured yet."]

@@ -295,7 +295,7 @@ def write_run(runs: Path, policy: str, level: int, policy_config: dict, reliance
 
 def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tmp_path):
     from lerobot_vgdp.study import load_runs, write_report
-    from lerobot_vgdp.study.report_markdown import wilson_interval
+    from lerobot_vgdp.study.markdown import wilson_interval
 
     runs = tmp_path / "runs"
     success = {("vgdp", 0): (90, 70), ("vgdp", 2): (80, 60), ("dp", 0): (60, 20), ("dp", 2): (30, 10)}
@@ -352,7 +352,7 @@ def test_report_of_trained_runs_has_tables_v_fig1_reliance_training_and_plots(tm
 
 
 def test_wilson_interval_matches_known_values():
-    from lerobot_vgdp.study.report_markdown import wilson_interval
+    from lerobot_vgdp.study.markdown import wilson_interval
 
     assert wilson_interval(50, 100) == pytest.approx((40.38, 59.62), abs=0.01)
     assert wilson_interval(0, 50) == pytest.approx((0.0, 7.13), abs=0.01)

@@ -15,7 +15,7 @@ matplotlib.use("Agg")  # headless: never open a window
 import matplotlib.pyplot as plt  # noqa: E402
 
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically  # noqa: E402
-from lerobot_vgdp.study.report_markdown import wilson_interval  # noqa: E402
+from lerobot_vgdp.study.markdown import wilson_interval  # noqa: E402
 
 PLOTS_DIR = "plots"
 BRANCH_COLORS = {"rgb": "tab:red", "geometry": "tab:blue", "vision": "tab:purple", "state": "tab:gray"}

@@ -4,15 +4,18 @@
 (markers the page must already hold, so no other text can be overwritten): the full section (how the numbers were
 made — command, hardware, demonstrations, steps, episodes —, Table V with intervals and the paper's numbers, the
 cells where VGDP does not win, the modality reliance, the training cost, one plot, the exact ``lerobot-eval`` line)
-between :func:`begin_marker` and :func:`end_marker`, and a summary (Table V and a link) between the ``summary``
-markers, which the README holds.
+between :func:`begin_marker` and :func:`end_marker`, and a summary (the tables in the paper's shapes of
+:mod:`~lerobot_vgdp.study.paper_tables`, the seeds' spread, where VGDP does not win, and a link) between the
+``summary`` markers, which the README holds.
 """
 
 import json
 from pathlib import Path
 
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically
+from lerobot_vgdp.study.comparisons import fisher_exact_p
 from lerobot_vgdp.study.layout import EVAL_INFO, RUNS_DIR, cell_dir
+from lerobot_vgdp.study.paper_tables import cross_level_table, cross_task_table, noisy_depth_table
 from lerobot_vgdp.study.provenance import hardware_summary
 from lerobot_vgdp.study.report_markdown import (
     code_marks_lines,
@@ -23,10 +26,10 @@ from lerobot_vgdp.study.report_markdown import (
     seed_table,
     table_v,
     training_table,
-    wilson_interval,
 )
 
 BLOCKS = ("results", "summary")
+SIGNIFICANCE = 0.05  # the p below which a difference counts as resolved
 
 
 def begin_marker(preset: str, block: str = "results") -> str:
@@ -42,8 +45,8 @@ def _vgdp_policy(report: dict) -> str | None:
     return next((policy for policy, row in rows.items() if row == "VGDP"), "vgdp" if "vgdp" in rows else None)
 
 
-def _against_vgdp(report: dict) -> list[tuple[str, str, int, str, dict, dict, bool]]:
-    """(policy, task, level, split, its cell, VGDP's cell, whether the 95 % intervals overlap) per other cell."""
+def _against_vgdp(report: dict) -> list[tuple[str, str, int, str, dict, dict, float]]:
+    """(policy, task, level, split, its cell, VGDP's cell, Fisher's exact p of the two) per other cell."""
     vgdp = _vgdp_policy(report)
     cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
     pairs = []
@@ -51,38 +54,48 @@ def _against_vgdp(report: dict) -> list[tuple[str, str, int, str, dict, dict, bo
         own = cells.get((vgdp, task, level, split))
         if policy == vgdp or own is None:
             continue
-        low, high = wilson_interval(cell["pc_success"], cell["n_episodes"])
-        own_low, own_high = wilson_interval(own["pc_success"], own["n_episodes"])
-        pairs.append((policy, task, level, split, cell, own, low <= own_high and own_low <= high))
+        counts = [(round(c["pc_success"] * c["n_episodes"] / 100), c["n_episodes"]) for c in (cell, own)]
+        pairs.append((policy, task, level, split, cell, own, fisher_exact_p(*counts[0], *counts[1])))
     return pairs
 
 
+def _p_text(p: float) -> str:
+    return "< 0.001" if p < 0.001 else f"= {p:.3f}"
+
+
 def where_vgdp_does_not_win(report: dict, study_complete: bool = True) -> list[str]:
-    """One line per cell where another policy's success is at least VGDP's, saying whether the 95 % intervals
-    overlap (then the difference is within what 50 episodes can resolve); while cells are still missing
-    (``study_complete`` false) a clean sheet is said to hold only for the cells measured so far."""
+    """One line per cell where another policy's success is at least VGDP's, with Fisher's exact p of the two (at
+    p ≥ 0.05 the episodes do not resolve the difference); while cells are still missing (``study_complete``
+    false) a clean sheet is said to hold only for the cells measured so far."""
     vgdp = _vgdp_policy(report)
     if not any(c["policy"] != vgdp for c in report["cells"]):
         return ["- no other policy has been measured yet."]
     losses = [f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {vgdp} "
-              f"{own['pc_success']:.0f} % ({'the 95 % intervals overlap' if overlap else 'a clear difference'})"
-              for policy, task, level, split, cell, own, overlap in _against_vgdp(report)
+              f"{own['pc_success']:.0f} % (Fisher p {_p_text(p)}: "
+              f"{'a clear difference' if p < SIGNIFICANCE else 'not resolved by these episodes'})"
+              for policy, task, level, split, cell, own, p in _against_vgdp(report)
               if cell["pc_success"] >= own["pc_success"]]
     scope = "in this study" if study_complete else "in the cells measured so far"
     return losses or [f"- nowhere {scope}: {vgdp} has the highest success in every cell."]
 
 
 def unresolved_vgdp_leads(report: dict) -> list[str]:
-    """The cells where VGDP is ahead of another policy but their 95 % intervals overlap, in one line."""
+    """The cells where VGDP is ahead of another policy but Fisher's p is at least 0.05, in one line."""
     vgdp = _vgdp_policy(report)
     leads = [f"over {policy} in {task} L{level} {split.upper()} ({own['pc_success']:.0f} vs "
-             f"{cell['pc_success']:.0f} %)"
-             for policy, task, level, split, cell, own, overlap in _against_vgdp(report)
-             if overlap and own["pc_success"] > cell["pc_success"]]
+             f"{cell['pc_success']:.0f} %, p = {p:.2f})"
+             for policy, task, level, split, cell, own, p in _against_vgdp(report)
+             if p >= SIGNIFICANCE and own["pc_success"] > cell["pc_success"]]
     if not leads:
         return []
-    return [f"- {vgdp} leads {'; '.join(leads)}, but the 95 % intervals overlap: the episodes per cell do not "
+    return [f"- {vgdp} leads {'; '.join(leads)}, but at Fisher p ≥ {SIGNIFICANCE} the episodes per cell do not "
             "resolve these differences."]
+
+
+def vgdp_standing(report: dict, pending: list[str]) -> list[str]:
+    """Where VGDP does not win, and its leads that the episodes cannot resolve."""
+    return ["**Where VGDP does not win** (another policy's success is at least VGDP's):", "",
+            *where_vgdp_does_not_win(report, study_complete=not pending), *unresolved_vgdp_leads(report), ""]
 
 
 def _setup_lines(report: dict, preset: str, output_dir: str, page: str) -> list[str]:
@@ -140,14 +153,11 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
                    page: str = "docs/results.md") -> str:
     """The generated results section of a preset (with its markers), from a report of ``build_report``; ``pending``
     names the study's cells that have no result yet, ``page`` the file the section is written into."""
-    losses = where_vgdp_does_not_win(report, study_complete=not pending)
     lines = [begin_marker(preset), f"## {preset}", "", *_setup_lines(report, preset, output_dir, page),
              *code_marks_lines(report)]
     for task in report["tasks"]:
         lines += table_v(report, task)
-    lines += ["**Where VGDP does not win** (another policy's success is at least VGDP's):", "",
-              *losses,
-              *unresolved_vgdp_leads(report), ""]
+    lines += [*cross_level_table(report), *noisy_depth_table(report), *vgdp_standing(report, pending)]
     lines += [*seed_table(report), *comparisons_table(report), *reliance_table(report), *condition_scale_table(report),
               *reliance_over_training_table(report), *training_table(report)]
     if pending:
@@ -158,10 +168,10 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
 
 
 def readme_summary(report: dict, preset: str, output_dir: str, details: str, pending: list[str] = ()) -> str:
-    """The short block of a preset for the README: Table V per task and where the rest is (``details``)."""
-    lines = [begin_marker(preset, "summary")]
-    for task in report["tasks"]:
-        lines += table_v(report, task)
+    """The short block of a preset for the README: the tables in the paper's shapes (per task, per level, noisy
+    depth), the seeds' spread, where VGDP does not win, and where the rest is (``details``)."""
+    lines = [begin_marker(preset, "summary"), *cross_task_table(report), *cross_level_table(report),
+             *noisy_depth_table(report), *seed_table(report), *vgdp_standing(report, pending)]
     marks = report.get("code_marks") or {}
     if marks:
         lines += [f"{len(marks)} of {len(report.get('runs', []))} runs are marked for uncertain code provenance "

@@ -2,66 +2,25 @@
 
 Tables, in the paper's numbering: Table V (success per policy × level × split of each task, with 95 % Wilson
 intervals, and the paper's own numbers for close_box beside it), the summary with the IID−OOD gap and the
-relative dispersions (Table I), success per task (Table II) and per level (Table III), Fig. 1's data, the
+relative dispersions (Table I), success per task × level and per level in the shapes of Tables II and III
+(``paper_tables``, the paper's numbers beneath), the noisy-depth table, Fig. 1's data, the
 modality reliance of every checkpoint and what each training cost. Nothing here computes a result: every number
 comes from the report dict, which comes from the files the study's tools wrote.
 """
 
-import math
-from collections.abc import Iterable
-
-# The paper's Table V (close_box, success as fractions): row → {(level, split): success}.
-PAPER_TABLE_V = {
-    "VGDP": (1.00, 0.97, 0.94, 0.95, 0.95, 0.95),
-    "w/o Residual": (0.76, 0.82, 0.52, 0.52, 0.94, 0.86),
-    "w/o Dropout": (0.86, 0.80, 0.70, 0.67, 0.95, 0.93),
-    "attention→concat": (0.80, 0.76, 0.87, 0.86, 0.69, 0.66),
-    "attention→early fusion": (0.00, 0.00, 0.00, 0.00, 0.46, 0.40),
-    "DP (RGB-only)": (0.81, 0.52, 0.40, 0.20, 0.42, 0.32),
-    "DP3 (PC-only)": (0.82, 0.60, 0.73, 0.77, 0.82, 0.38),
-}
-PAPER_COLUMNS = [(level, split) for level in (0, 1, 2) for split in ("iid", "ood")]
-PAPER_TASK = "close_box"
-WILSON_Z = 1.96
-
-
-def _percent(value: float | None) -> str:
-    return "—" if value is None else f"{value:.1f}"
-
-
-def _dispersion(value: float | None) -> str:
-    return "—" if value is None else f"{100 * value:.2f}%"
-
-
-def _number(value: float | None, digits: int = 3) -> str:
-    return "—" if value is None else f"{value:.{digits}f}"
-
-
-def _row(cells: Iterable[str]) -> str:
-    return "| " + " | ".join(cells) + " |"
-
-
-def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    return [_row(header), _row(["---"] * len(header)), *(_row(row) for row in rows), ""]
-
-
-def wilson_interval(pc_success: float, episodes: int) -> tuple[float, float]:
-    """95 % Wilson score interval of a success rate (percent) measured over ``episodes`` episodes."""
-    p, n, z = pc_success / 100, episodes, WILSON_Z
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return 100 * max(0.0, centre - half), 100 * min(1.0, centre + half)
+from lerobot_vgdp.study.markdown import (
+    dispersion,
+    markdown_table,
+    number,
+    one_decimal,
+    success_with_interval,
+)
+from lerobot_vgdp.study.paper_numbers import PAPER_COLUMNS, PAPER_TABLE_V, PAPER_TASK
+from lerobot_vgdp.study.paper_tables import cross_level_table, cross_task_table, noisy_depth_table
 
 
 def _cells_by_key(report: dict) -> dict[tuple, dict]:
     return {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
-
-
-def _success_with_interval(cell: dict | None) -> str:
-    if cell is None:
-        return "—"
-    low, high = wilson_interval(cell["pc_success"], cell["n_episodes"])
-    return f"{cell['pc_success']:.0f} ({low:.0f}–{high:.0f})"
 
 
 def _paper_rows(report: dict) -> dict[str, str]:
@@ -78,11 +37,12 @@ def table_v(report: dict, task: str) -> list[str]:
         gaps = [value for value in gap.values() if value is not None]
         rows.append([
             policy, rows_of.get(policy, "—"),
-            *(_success_with_interval(cells.get((policy, task, level, split))) for level, split in columns),
-            _percent(sum(gaps) / len(gaps)) if gaps and len(gaps) == len(gap) else "—",
+            *(success_with_interval(cells.get((policy, task, level, split))) for level, split in columns),
+            one_decimal(sum(gaps) / len(gaps)) if gaps and len(gaps) == len(gap) else "—",
         ])
     header = ["policy", "paper row", *(f"L{level} {split.upper()}" for level, split in columns), "IID−OOD gap (pp)"]
-    lines = [f"#### {task}: success % (95 % interval), {_episodes_text(report, task)}", "", *_table(header, rows)]
+    lines = [f"#### {task}: success % (95 % interval), {_episodes_text(report, task)}", "",
+             *markdown_table(header, rows)]
     if task == PAPER_TASK:
         lines += _paper_table_v(report, set(rows_of.values()))
     return lines
@@ -104,7 +64,7 @@ def _paper_table_v(report: dict, rows: set[str]) -> list[str]:
         return []
     header = ["paper's Table V", *(f"L{level} {split.upper()}" for level, split in columns)]
     return ["The paper's Table V (its RoboVerse CloseBox, 100 demos, GPU-scale training) for the same rows:", "",
-            *_table(header, body)]
+            *markdown_table(header, body)]
 
 
 def summary_table(report: dict) -> list[str]:
@@ -116,37 +76,22 @@ def summary_table(report: dict) -> list[str]:
     rows = []
     for policy, entry in report["policies"].items():
         per_split = [entry["splits"][s] for s in splits]
-        row = [policy, *(_percent(summary["mean"]) for summary in per_split)]
-        row += [_percent(entry["iid_ood_gap"]["mean"])] if has_gap else []
-        row += [_dispersion(summary["cross_task_dispersion"]) for summary in per_split]
-        row += [_dispersion(summary["cross_level_dispersion"]) for summary in per_split]
+        row = [policy, *(one_decimal(summary["mean"]) for summary in per_split)]
+        row += [one_decimal(entry["iid_ood_gap"]["mean"])] if has_gap else []
+        row += [dispersion(summary["cross_task_dispersion"]) for summary in per_split]
+        row += [dispersion(summary["cross_level_dispersion"]) for summary in per_split]
         rows.append(row)
-    return _table(header, rows)
-
-
-def per_task_and_level_tables(report: dict) -> list[str]:
-    """Paper Table II (per task, averaged over levels) and Table III (per level, averaged over tasks)."""
-    splits = report["splits"]
-    task_header = ["policy", *(f"{task} {s.upper()}" for task in report["tasks"] for s in splits)]
-    level_header = ["policy", *(f"L{level} {s.upper()}" for level in report["levels"] for s in splits)]
-    task_rows, level_rows = [], []
-    for policy, entry in report["policies"].items():
-        task_rows.append([policy, *(_percent(entry["splits"][s]["task_mean"][task])
-                                    for task in report["tasks"] for s in splits)])
-        level_rows.append([policy, *(_percent(entry["splits"][s]["level_mean"][level])
-                                     for level in report["levels"] for s in splits)])
-    return ["### Per task (Table II: mean over levels)", "", *_table(task_header, task_rows),
-            "### Per level (Table III: mean over tasks)", "", *_table(level_header, level_rows)]
+    return markdown_table(header, rows)
 
 
 def fig1_table(report: dict) -> list[str]:
     if "fig1" not in report:
         return []
     fig1 = report["fig1"]
-    rows = [[policy, _percent(point["mean_success"]), _percent(point["iid_ood_gap"])]
+    rows = [[policy, one_decimal(point["mean_success"]), one_decimal(point["iid_ood_gap"])]
             for policy, point in fig1["points"].items()]
     return [f"### Fig. 1: mean success at L{fig1['level']} against its IID−OOD gap", "",
-            *_table(["policy", f"L{fig1['level']} mean of IID and OOD (%)", "IID−OOD gap (pp)"], rows)]
+            *markdown_table(["policy", f"L{fig1['level']} mean of IID and OOD (%)", "IID−OOD gap (pp)"], rows)]
 
 
 def run_label(run: dict) -> str:
@@ -161,13 +106,14 @@ def seed_table(report: dict) -> list[str]:
         return []
     seeds = sorted({seed for row in rows for seed in row["per_seed"]}, key=int)
     body = [[row["policy"], row["task"], f"L{row['level']} {row['split'].upper()}",
-             *(_percent(row["per_seed"].get(seed)) for seed in seeds), _percent(row["mean"]), _percent(row["std"]),
+             *(one_decimal(row["per_seed"].get(seed)) for seed in seeds), one_decimal(row["mean"]),
+             one_decimal(row["std"]),
              f"{row['max'] - row['min']:.0f}"] for row in rows]
     header = ["policy", "task", "cell", *(f"seed {seed}" for seed in seeds), "mean", "std (pp)", "max − min (pp)"]
     return ["### Training seeds", "",
             "Success (%) of each training seed, same demonstrations and episodes; the tables above pool the seeds' "
             "episodes (their mean). `std` is the population standard deviation across seeds.", "",
-            *_table(header, body)]
+            *markdown_table(header, body)]
 
 
 def code_marks_lines(report: dict) -> list[str]:
@@ -194,7 +140,7 @@ def comparisons_table(report: dict) -> list[str]:
     return ["### Pairwise comparisons", "",
             "Fisher's exact test on the episode counts: the probability of counts at least this uneven if both "
             "policies were equally good. With 50 episodes a side, a difference of ~20 points is what p < 0.05 needs.",
-            "", *_table(header, body)]
+            "", *markdown_table(header, body)]
 
 
 def reliance_table(report: dict) -> list[str]:
@@ -207,9 +153,9 @@ def reliance_table(report: dict) -> list[str]:
         reliance = run["reliance"]
         start = reliance.get("at_episode_start") or {}
         rows.append([run_label(run), run["task"], f"L{run['level']}",
-                     *(_number(reliance.get(key)) for key in ("rgb", "geometry", "vision", "state", "noise")),
-                     *(_number(start.get(key)) for key in ("vision", "demonstrated", "state", "noise")),
-                     _number(reliance.get("opening_probe_r2"), 2),
+                     *(number(reliance.get(key)) for key in ("rgb", "geometry", "vision", "state", "noise")),
+                     *(number(start.get(key)) for key in ("vision", "demonstrated", "state", "noise")),
+                     number(reliance.get("opening_probe_r2"), 2),
                      ", ".join(f"{k}: {v.replace('_', ' ')}" for k, v in (reliance.get("removal") or {}).items())])
     header = ["policy", "task", "level", "RGB", "geometry", "all camera", "state", "noise draw",
               "all camera (start)", "demonstrated (start)", "state (start)", "noise draw (start)",
@@ -227,7 +173,7 @@ def reliance_table(report: dict) -> list[str]:
             "R²`: how well the camera feature the diffusion head receives predicts the demonstrated opening at those "
             "first frames (and the training episodes'), linearly, leave one episode out: high R² with a low "
             "`all camera (start)` means the encoder sees the scene and the head does not act on it.", "",
-            *_table(header, rows)]
+            *markdown_table(header, rows)]
 
 
 def condition_scale_table(report: dict) -> list[str]:
@@ -239,8 +185,8 @@ def condition_scale_table(report: dict) -> list[str]:
             continue
         start = (run["reliance"].get("at_episode_start") or {}).get("condition_scale") or {}
         rows.append([run_label(run), run["task"], f"L{run['level']}",
-                     *(_number(scale[part][key]) for part in ("state", "camera") for key in ("magnitude", "variation")),
-                     _number((start.get("camera") or {}).get("variation")), str(scale["camera"]["width"])])
+                     *(number(scale[part][key]) for part in ("state", "camera") for key in ("magnitude", "variation")),
+                     number((start.get("camera") or {}).get("variation")), str(scale["camera"]["width"])])
     if not rows:
         return []
     header = ["policy", "task", "level", "state magnitude", "state variation", "camera magnitude", "camera variation",
@@ -251,7 +197,7 @@ def condition_scale_table(report: dict) -> list[str]:
             "norm, `variation` the same of its deviation from the mean over frames, the part that tells frames "
             "apart and the only part the head can act on; `(start)` on the first frames, where the state part does "
             "not vary. A camera variation small next to the state's would let the state outweigh the camera.", "",
-            *_table(header, rows)]
+            *markdown_table(header, rows)]
 
 
 def reliance_over_training_table(report: dict) -> list[str]:
@@ -261,9 +207,9 @@ def reliance_over_training_table(report: dict) -> list[str]:
         for point in run.get("reliance_over_training", []):
             start = point.get("at_episode_start") or {}
             rows.append([run_label(run), run["task"], f"L{run['level']}", str(point["step"]),
-                         *(_number(start.get(key)) for key in ("vision", "noise", "demonstrated")),
-                         *(_number(point.get(key)) for key in ("vision", "state", "noise")),
-                         _number(point.get("opening_probe_r2"), 2)])
+                         *(number(start.get(key)) for key in ("vision", "noise", "demonstrated")),
+                         *(number(point.get(key)) for key in ("vision", "state", "noise")),
+                         number(point.get("opening_probe_r2"), 2)])
     if not rows:
         return []
     header = ["policy", "task", "level", "step", "all camera (start)", "noise draw (start)", "demonstrated (start)",
@@ -273,18 +219,18 @@ def reliance_over_training_table(report: dict) -> list[str]:
             "final checkpoint). The scripted expert is deterministic, so a fully fitted policy's `noise draw` tends "
             "to 0, while a policy that ignores the scene and samples any demonstrated opening has a `noise draw "
             "(start)` near √2 × `demonstrated (start)`; a camera that steers the opening brings `all camera "
-            "(start)` up to `demonstrated (start)`.", "", *_table(header, rows)]
+            "(start)` up to `demonstrated (start)`.", "", *markdown_table(header, rows)]
 
 
 def training_table(report: dict) -> list[str]:
     runs = [run for run in report.get("runs", []) if run.get("steps")]
     if not runs:
         return []
-    rows = [[run_label(run), run["task"], f"L{run['level']}", str(run["steps"]), _number(run.get("epochs"), 0),
-             f"{run['wall_s'] / 3600:.2f}" if run.get("wall_s") else "—", _number(run.get("s_per_step"), 2),
-             _number(run.get("final_loss"))] for run in runs]
+    rows = [[run_label(run), run["task"], f"L{run['level']}", str(run["steps"]), number(run.get("epochs"), 0),
+             f"{run['wall_s'] / 3600:.2f}" if run.get("wall_s") else "—", number(run.get("s_per_step"), 2),
+             number(run.get("final_loss"))] for run in runs]
     header = ["policy", "task", "level", "steps", "epochs", "wall (h)", "s/step", "final loss (last 10 %)"]
-    return ["### Training", "", *_table(header, rows)]
+    return ["### Training", "", *markdown_table(header, rows)]
 
 
 def report_markdown(report: dict) -> str:
@@ -298,7 +244,8 @@ def report_markdown(report: dict) -> str:
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += [*code_marks_lines(report), *seed_table(report), *comparisons_table(report)]
-    lines += ["## Summary (Table I)", "", *summary_table(report), *per_task_and_level_tables(report),
+    lines += ["## Summary (Table I)", "", *summary_table(report), *cross_task_table(report), *cross_level_table(report),
+              *noisy_depth_table(report),
               *fig1_table(report), *reliance_table(report), *condition_scale_table(report),
               *reliance_over_training_table(report),
               *training_table(report)]
