@@ -51,6 +51,11 @@ class VGDPConfig(PreTrainedConfig):
     2 observation steps, 8 executed actions, DDPM training with 100 steps and epsilon prediction, EMA).
     CPU-sized variants ship as training configs (`vgdp-configs list`: smaller UNet, fewer points, smaller images).
 
+    Words: "pointcloud" is the data (the cloud computed from depth, its key, its colour channels, and the
+    `encoder="pointcloud"` baseline that reads only it); "geometry" is the branch that encodes it (its feature,
+    modality dropout, reliance, logged `geometry_dropped`). `pointcloud_feature_dim`, the geometry branch's width,
+    keeps its first name: every saved checkpoint's config.json holds it and LeRobot's loader refuses unknown keys.
+
     Args:
         n_obs_steps: Observation frames fed to the policy (current and past ones).
         horizon: Length of the denoised action chunk, counted from the first observation frame.
@@ -82,7 +87,7 @@ class VGDPConfig(PreTrainedConfig):
         num_points: Points kept by farthest point sampling.
         use_pointcloud_color: Give the point encoder xyz+rgb instead of xyz.
         pointnet_dims: Per-point MLP widths of the DP3 encoder.
-        pointcloud_feature_dim: Output width of the DP3 encoder.
+        pointcloud_feature_dim: Output width of the DP3 encoder (the geometry feature).
         state_feature_dim: Output width of the robot-state MLP.
         camera_intrinsics: Pinhole intrinsics {fx, fy, cx, cy, width, height}; copied from the dataset.
         camera_extrinsics: 4x4 camera-to-robot-base transform (OpenCV camera axes); copied from the dataset.
