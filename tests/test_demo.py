@@ -1,6 +1,7 @@
 """make demo's path (slow): demonstrations → lerobot-train → lerobot-eval of the trained and the untrained network;
 the trained VGDP must close the box, and the demo must exit non-zero when it does not beat the untrained one."""
 
+import json
 import re
 import subprocess
 import sys
@@ -14,9 +15,9 @@ def test_the_demo_trains_a_vgdp_policy_that_closes_the_box(tmp_path):
     result = subprocess.run([sys.executable, "-m", "lerobot_vgdp.cli.demo", "--steps=300", "--eval-episodes=10"],
                             cwd=tmp_path, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    success = re.search(r"closed-loop success:\s+([\d.]+) % trained, ([\d.]+) % untrained", result.stdout)
-    assert success, result.stdout[-2000:]
-    trained, untrained = float(success[1]), float(success[2])
+    assert re.search(r"closed-loop success:\s+[\d.]+ % trained, [\d.]+ % untrained", result.stdout)
+    summary = json.loads((tmp_path / "outputs/demo/summary.json").read_text())
+    trained, untrained = summary["success"]["trained"], summary["success"]["untrained"]
     # 300 steps closed the box in 90 % of 10 episodes when measured; the untrained network in 0 %
     assert trained >= 50 and trained > untrained, (trained, untrained)
     assert (tmp_path / "outputs/demo/eval/videos").is_dir()
@@ -34,3 +35,5 @@ def test_the_demo_exits_non_zero_when_training_did_not_help(tmp_path, monkeypatc
     with pytest.raises(SystemExit, match="no more episodes than the untrained one"):
         demo.main([])
     assert calls == ["vgdp-generate-demos", "lerobot-train"]
+    summary = json.loads((tmp_path / "outputs/demo/summary.json").read_text())
+    assert summary["learned"] is False and summary["success"] == {"trained": 10.0, "untrained": 10.0}

@@ -9,8 +9,9 @@
 4. An offline action-error check on demonstration frames: the executed action chunk of the trained policy against
    the demonstrated one, next to the same network untrained and to always predicting the mean action.
 
-Each command is printed before it runs, so it can be copied. Everything goes to `outputs/demo/` (replaced). The
-exit status is 1 when the trained policy succeeds in no more episodes than the untrained one.
+Each command is printed before it runs, so it can be copied. Everything goes to `outputs/demo/` (replaced), with
+`summary.json` (settings, both success rates, the offline errors, wall time per stage) for tools to read. The exit
+status is 1 when the trained policy succeeds in no more episodes than the untrained one.
 """
 
 import argparse
@@ -20,12 +21,15 @@ import shlex
 import shutil
 import subprocess
 import sys
-from dataclasses import dataclass
+import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.lerobot_compat import no_experiment_tracker
 
 OUTPUT_ROOT = Path("outputs/demo")
+SUMMARY = OUTPUT_ROOT / "summary.json"
 OFFLINE_FRAMES = 64
 EVAL_SEED = 1_000_000
 
@@ -118,16 +122,31 @@ def main(argv: list[str] | None = None) -> None:
     shutil.rmtree(OUTPUT_ROOT, ignore_errors=True)
     dataset, train_dir = OUTPUT_ROOT / "dataset", OUTPUT_ROOT / "train"
 
+    wall_s, start = {}, time.monotonic()
+
+    def stage_done(name: str) -> None:
+        nonlocal start
+        wall_s[name], start = round(time.monotonic() - start, 1), time.monotonic()
+
     run("vgdp-generate-demos", f"--task={settings.task}", f"--level={settings.level}",
         f"--episodes={settings.episodes}", f"--root={dataset}", f"--image-size={settings.image_size}")
+    stage_done("demonstrations")
     run(*train_command(settings, dataset, train_dir))
+    stage_done("training")
     checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
     untrained = OUTPUT_ROOT / "untrained" / "pretrained_model"
     save_untrained(checkpoint, untrained, settings.seed)
     trained_eval = evaluate(settings, checkpoint, OUTPUT_ROOT / "eval")
     untrained_eval = evaluate(settings, untrained, OUTPUT_ROOT / "eval_untrained")
+    stage_done("evaluation")
     errors = offline_errors(settings, checkpoint, dataset)
+    stage_done("offline check")
     learned = trained_eval["pc_success"] > untrained_eval["pc_success"]
+    SUMMARY.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomically(SUMMARY, {
+        "settings": asdict(settings), "success": {"trained": trained_eval["pc_success"],
+                                                  "untrained": untrained_eval["pc_success"]},
+        "n_episodes": trained_eval["n_episodes"], "offline_mse": errors, "wall_s": wall_s, "learned": learned})
     print(f"""
 VGDP demo finished ({settings.task}, level {settings.level}, {settings.steps} CPU training steps)
   checkpoint:           {checkpoint}
