@@ -123,11 +123,13 @@ def mtimes(folder: Path) -> dict[str, int]:
 
 
 def wait_for(path: Path, process: subprocess.Popen, timeout: float) -> None:
+    """Returns within 50 ms of ``path`` appearing: the kill below must land while the 15 steps after the
+    checkpoint still run (each step takes ~0.5 s on 2 cores, so the margin is two orders of magnitude)."""
     deadline = time.monotonic() + timeout
     while not path.exists():
         assert process.poll() is None, f"the study ended before {path} appeared"
         assert time.monotonic() < deadline, f"{path} did not appear within {timeout} s"
-        time.sleep(0.5)
+        time.sleep(0.05)
 
 
 @pytest.mark.slow
