@@ -70,7 +70,9 @@ def test_code_marks_name_commits_missing_from_the_repository_dirty_trees_and_dif
         return subprocess.run(["git", "-C", str(REPOSITORY), *args], capture_output=True, text=True)
 
     head = git("rev-parse", "HEAD").stdout.strip()
-    older = git("rev-list", "--max-count=1", "HEAD~3", "--", "src").stdout.strip()
+    # The parent of the newest commit that changed src/ is the nearest commit whose src/ differs from HEAD's.
+    last_src_change = git("rev-list", "--max-count=1", "HEAD", "--", "src").stdout.strip()
+    older = git("rev-parse", "--verify", "--quiet", f"{last_src_change}~1").stdout.strip() if last_src_change else ""
     if not head or not older:
         pytest.skip("needs a git checkout with history")
     missing = "0123456789abcdef0123456789abcdef01234567"
