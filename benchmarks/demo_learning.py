@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> None:
     record = {"command": [Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])],
               "steps": args.steps, "eval_episodes": args.eval_episodes, "commit": project_commit(),
               "hardware": hardware(args.threads), "runs": {}}
+    args.output.parent.mkdir(parents=True, exist_ok=True)
     for seed in args.seeds:
         run = demo_run(seed, args)
         record["runs"][str(seed)] = run
