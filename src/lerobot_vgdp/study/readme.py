@@ -176,7 +176,7 @@ def readme_summary(report: dict, preset: str, output_dir: str, details: str, pen
     if marks:
         lines += [f"{len(marks)} of {len(report.get('runs', []))} runs are marked for uncertain code provenance "
                   f"(commits missing from the repository, or training and evaluation on different `src/`).", ""]
-    state = f"{len(pending)} cells still running; " if pending else ""
+    state = f"{len(pending)} cells not measured yet; " if pending else ""
     lines += [f"{state}how these were made, the other tables and every number: [{details}]({details}), "
               f"[`{output_dir}/report.md`]({output_dir}/report.md).", end_marker(preset, "summary")]
     return "\n".join(lines)
