@@ -41,6 +41,24 @@ def test_cells_make_the_grid_a_union_of_sub_grids_in_their_order(tmp_path):
     assert Run("vgdp", "close_box", 0, "none", 1000) not in runs
 
 
+def test_a_cells_steps_train_its_runs_longer_and_no_run_gets_two_budgets(tmp_path):
+    protocol = make_protocol(tmp_path, levels=[0, 2], cells=[{"levels": [0], "steps": 90}, {"levels": [2]}])
+    short, long = Run("vgdp", "close_box", 2), Run("vgdp", "close_box", 0, steps=90)
+    assert long in protocol.runs() and short in protocol.runs()
+    dataset = tmp_path / "dataset"
+    assert "--steps=90" in protocol.train_command(long, dataset)
+    assert f"--steps={protocol.preset.train.steps}" in protocol.train_command(short, dataset)
+    assert protocol.result_dir(long) == tmp_path / "results/runs/vgdp/close_box/level0"  # steps is no folder
+    cells = protocol.preset.to_json()["cells"]
+    assert cells[0]["steps"] == 90 and "steps" not in cells[1]  # study.json of cells without steps is unchanged
+    same = make_protocol(tmp_path, cells=[{"steps": protocol.preset.train.steps}])
+    assert all(run.steps is None for run in same.runs())
+    clash = make_protocol(tmp_path, cells=[{"steps": 90}, {"policies": ["dp3"], "steps": 120}])
+    with pytest.raises(PresetError, match=r"cells\[1\] trains dp3/close_box/L0/seed1000 for 120 steps, an earlier "
+                                          r"cell for 90"):
+        clash.runs()
+
+
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
@@ -49,6 +67,7 @@ def test_cells_make_the_grid_a_union_of_sub_grids_in_their_order(tmp_path):
         ({"cells": [{"policies": ["act"]}]}, "cells[0]: 'policies' must list distinct values of ['vgdp', 'dp3']"),
         ({"cells": [{"seeds": [5]}]}, "cells[0]: 'seeds' must list distinct values of [1000]"),
         ({"cells": [{"level": [0]}]}, "cells[0]: unknown key(s) ['level']"),
+        ({"cells": [{"steps": 0}]}, "cells[0]: 'steps' must be a positive integer, got 0"),
     ],
 )
 def test_bad_seeds_and_cells_are_rejected_naming_the_key(tmp_path, changes, message):

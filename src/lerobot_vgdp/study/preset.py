@@ -21,7 +21,9 @@ so runs of ``seed`` (1000 unless set) keep the layout of studies from before see
 
 An optional ``"cells"`` list makes the grid a union of sub-grids in the order given (the order runs are done in):
 each entry may narrow ``tasks``, ``levels``, ``policies`` (names of ``policies``), ``depth_noise`` and ``seeds``,
-and takes the preset's value for what it leaves out. Without it the grid is the whole product.
+and takes the preset's value for what it leaves out. Without it the grid is the whole product. An entry's
+``"steps"`` trains its runs for that many steps instead of ``train.steps`` (a task that does not learn in the
+shared budget gets more for every policy alike); a run that two entries give different step counts is an error.
 
 Every key is checked when the preset is loaded; an unknown or missing key is an error naming the key and the file.
 """
@@ -89,6 +91,7 @@ class CellSpec:
 
     Args:
         tasks, levels, policies, depth_noise, seeds: The axes this sub-grid narrows.
+        steps: Training steps of its runs (None: ``train.steps``).
     """
 
     tasks: tuple[str, ...] | None = None
@@ -96,17 +99,19 @@ class CellSpec:
     policies: tuple[str, ...] | None = None
     depth_noise: tuple[str, ...] | None = None
     seeds: tuple[int, ...] | None = None
+    steps: int | None = None
 
 
 @dataclass(frozen=True, order=True)
 class Run:
-    """One training of a study grid and what it is measured on."""
+    """One training of a study grid and what it is measured on (``steps``: None for the preset's ``train.steps``)."""
 
     policy: str
     task: str
     level: int
     depth_noise: str = "none"
     seed: int = 1000
+    steps: int | None = None
 
     def __str__(self) -> str:
         noise = "" if self.depth_noise == "none" else f"/depth_noise-{self.depth_noise}"
@@ -188,15 +193,25 @@ class StudyPreset:
     def runs(self) -> list[Run]:
         """Every training of the study, in the order the study does them (each once)."""
         grids = self.cells or (CellSpec(),)
-        keys: dict[Run, None] = {}
-        for cell in grids:
+        runs: dict[tuple, Run] = {}
+        for index, cell in enumerate(grids):
+            steps = None if cell.steps in (None, self.train.steps) else cell.steps
             for seed in cell.seeds or self.train.all_seeds:
                 for noise in cell.depth_noise or self.depth_noise:
                     for task in cell.tasks or self.tasks:
                         for level in cell.levels or self.levels:
                             for policy in cell.policies or tuple(self.policies):
-                                keys[Run(policy, task, level, noise, seed)] = None
-        return list(keys)
+                                run = Run(policy, task, level, noise, seed, steps)
+                                earlier = runs.setdefault((policy, task, level, noise, seed), run)
+                                if earlier.steps != steps:
+                                    raise PresetError(
+                                        f"Study {self.name}: cells[{index}] trains {run} for "
+                                        f"{self.steps_of(run)} steps, an earlier cell for {self.steps_of(earlier)}.")
+        return list(runs.values())
+
+    def steps_of(self, run: Run) -> int:
+        """The training steps of ``run``."""
+        return self.train.steps if run.steps is None else run.steps
 
     def to_json(self) -> dict[str, Any]:
         """The resolved preset, recorded with the results (``study.json``) to detect a changed study."""
@@ -210,6 +225,9 @@ class StudyPreset:
             content.pop("depth_noise")
         if not self.cells:  # likewise for the newer axes
             content.pop("cells")
+        for cell in content.get("cells", []):
+            if cell["steps"] is None:
+                cell.pop("steps")
         if not self.train.seeds:
             content["train"].pop("seeds")
         return json.loads(json.dumps(content, default=str))
@@ -268,7 +286,11 @@ def _cell(index: int, raw: Any, preset: StudyPreset, where: str) -> CellSpec:
     _check_keys(raw, CellSpec, where)
     axes = {"tasks": preset.tasks, "levels": preset.levels, "policies": tuple(preset.policies),
             "depth_noise": preset.depth_noise, "seeds": preset.train.all_seeds}
-    return CellSpec(**{axis: _choices(raw, axis, allowed, where) for axis, allowed in axes.items() if axis in raw})
+    steps = raw.get("steps")
+    if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
+        raise PresetError(f"{where}: 'steps' must be a positive integer, got {steps!r}.")
+    return CellSpec(**{axis: _choices(raw, axis, allowed, where) for axis, allowed in axes.items() if axis in raw},
+                    steps=steps)
 
 
 def _check_keys(raw: Any, cls: type, where: str) -> None:

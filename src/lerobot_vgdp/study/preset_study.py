@@ -153,7 +153,7 @@ class PresetStudy:
     def _needs_training(self, run: Run) -> bool:
         """Whether the run must be trained (or resumed) on this machine before its missing stages can run."""
         record = self._run_record(run)
-        finished = record is not None and self._trained_steps(run) == self.preset.train.steps
+        finished = record is not None and self._trained_steps(run) == self.preset.steps_of(run)
         published = self.result_dir(run) / TRAIN_RESULT
         if published.is_file():
             published_id = json.loads(published.read_text())["run_id"]
@@ -179,7 +179,7 @@ class PresetStudy:
             *cli_command("lerobot-train"), f"--config_path={policy.config}",
             f"--dataset.repo_id={repo_id(run.task, run.level, 'train', run.depth_noise)}",
             f"--dataset.root={dataset}",
-            f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.train.steps}",
+            f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.steps_of(run)}",
             f"--batch_size={p.train.batch_size}", f"--seed={run.seed}", f"--save_freq={p.train.save_freq}",
             f"--log_freq={p.train.log_freq}", f"--num_workers={p.train.num_workers}", "--env_eval_freq=0",
             *no_experiment_tracker(), f"--policy.device={p.device}", "--policy.push_to_hub=false",
@@ -197,7 +197,8 @@ class PresetStudy:
             work.mkdir(parents=True, exist_ok=True)
             record = {"run_id": uuid.uuid4().hex[:12], "command": self.train_command(run, dataset)}
             write_json_atomically(work / RUN_RECORD, record)
-        if start >= self.preset.train.steps:
+        steps = self.preset.steps_of(run)
+        if start >= steps:
             return
         if start == 0:
             command = record["command"]
@@ -208,11 +209,11 @@ class PresetStudy:
         log = work / "train.log"
         with log.open("a") as handle:
             handle.write("\n" + start_marker(start, self.threads, project_commit()) + "\n")  # may follow a cut line
-        logger.info(f"lerobot-train {run} from step {start} to {self.preset.train.steps} (log: {log})")
+        logger.info(f"lerobot-train {run} from step {start} to {steps} (log: {log})")
         run_logged(command, log, f"lerobot-train of {run}", self.threads, append=True)
-        if self._trained_steps(run) != self.preset.train.steps:
+        if self._trained_steps(run) != steps:
             raise StudyStepError(f"lerobot-train of {run} exited at step {self._trained_steps(run)}, expected "
-                                 f"{self.preset.train.steps}; see {log}")
+                                 f"{steps}; see {log}")
 
     def _prune_checkpoints(self, run: Run) -> None:
         """Keeps only the final checkpoint (each holds weights, EMA and optimizer state: ~300 MB on CPU configs)."""
@@ -302,7 +303,7 @@ class PresetStudy:
     def _intermediate_checkpoints(self, run: Run) -> dict[int, Path]:
         """The checkpoints a finished training saved on its way, by step (the final one excluded)."""
         folder = self.run_work_dir(run) / "train" / "checkpoints"
-        if self._trained_steps(run) != self.preset.train.steps or not folder.is_dir():
+        if self._trained_steps(run) != self.preset.steps_of(run) or not folder.is_dir():
             return {}
         final = self.checkpoint(run).resolve()
         return {int(path.name): path for path in sorted(folder.iterdir())
