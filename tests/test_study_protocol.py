@@ -72,9 +72,16 @@ def test_bad_presets_are_rejected_naming_the_key(tmp_path, changes, message):
     assert message in str(error.value)
 
 
-def test_unknown_preset_lists_the_known_ones():
+def test_unknown_preset_lists_the_known_ones(capsys):
     with pytest.raises(PresetError, match=r"Unknown preset 'nope'.*'cpu'.*'smoke'"):
         load_preset("nope")
+    from lerobot_vgdp.cli.study import main
+
+    for argv in (["--preset", "nope"], ["--preset", "nope", "--report-only"]):  # a usage error, not a traceback
+        with pytest.raises(SystemExit) as stop:
+            main(argv)
+        assert stop.value.code == 2
+        assert "Unknown preset 'nope'" in capsys.readouterr().err
 
 
 def test_loss_curve_reconstructs_rounded_steps_and_drops_steps_redone_after_a_resume(tmp_path):

@@ -157,6 +157,13 @@ def _report(output_dir: Path, readme: Path | None = None, preset: StudyPreset | 
     print("Report written: " + ", ".join(str(path) for path in written))
 
 
+def _load_preset(parser: argparse.ArgumentParser, name: str) -> StudyPreset:
+    try:
+        return load_preset(name)
+    except PresetError as error:
+        parser.error(str(error))
+
+
 def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.policy:
         parser.error("--preset trains its own policies; it takes no --policy (that mode evaluates checkpoints).")
@@ -165,10 +172,7 @@ def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
                      f"evaluation from its file, got --seed {args.seed} --camera-fault {args.camera_fault}.")
     if args.threads is not None and args.threads < 1:
         parser.error(f"--threads must be a positive integer, got {args.threads}.")
-    try:
-        preset = load_preset(args.preset)
-    except PresetError as error:
-        parser.error(str(error))
+    preset = _load_preset(parser, args.preset)
     commit = project_commit()
     if commit.endswith("+dirty") and not args.allow_dirty:
         parser.error(f"the checkout has uncommitted changes ({commit}): a preset's results must come from a commit "
@@ -193,14 +197,15 @@ def main(argv: list[str] | None = None) -> None:
     if args.preset is not None and not args.report_only:
         _run_preset(parser, args)
         return
+    preset = _load_preset(parser, args.preset) if args.preset else None
     if args.output_dir is None:
-        args.output_dir = Path("results") / load_preset(args.preset).name if args.preset else Path("outputs/study")
+        args.output_dir = Path("results") / preset.name if preset else Path("outputs/study")
     if args.report_only:
         if args.policy:
             parser.error("--report-only reads finished cells; it takes no --policy.")
         if not load_results(args.output_dir / RUNS_DIR):
             parser.error(f"--output-dir {args.output_dir} holds no finished cell (runs/*/*/level*/*/eval_info.json).")
-        _report(args.output_dir, args.readme, load_preset(args.preset) if args.preset else None)
+        _report(args.output_dir, args.readme, preset)
         return
     config = _config(parser, args)
     try:
