@@ -37,6 +37,13 @@ def check_choice(name: str, value, choices: tuple) -> None:
         raise ValueError(f"'{name}' must be one of {list(choices)}, got {value!r}.")
 
 
+def check_choices(name: str, values: list | tuple, choices: tuple) -> None:
+    """Raises a ValueError naming ``name``, the allowed values and the received list, unless ``values`` is a
+    non-empty list of distinct allowed values."""
+    if not values or any(v not in choices for v in values) or len(set(values)) != len(values):
+        raise ValueError(f"{name} must list distinct values of {list(choices)}, got {list(values)!r}.")
+
+
 def check_env_arguments(prefix: str = "", **arguments) -> None:
     """Checks any of ``task``, ``level``, ``split``, ``depth_noise``, ``camera_fault`` (one place for the simulated
     env's config and the env itself); ``prefix`` is how the caller spells them (``"--env."`` on the command line)."""

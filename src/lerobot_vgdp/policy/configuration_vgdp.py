@@ -8,7 +8,7 @@ from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 
-from lerobot_vgdp.constants import DEPTH_SUFFIX, MAX_DEPTH_M, MIN_DEPTH_M
+from lerobot_vgdp.constants import DEPTH_SUFFIX, MAX_DEPTH_M, MIN_DEPTH_M, check_choice
 from lerobot_vgdp.geometry.camera import (
     CameraIntrinsics,
     MissingCameraParamsError,
@@ -202,9 +202,9 @@ class VGDPConfig(PreTrainedConfig):
     def __post_init__(self):
         super().__post_init__()
         _ = self.encoder_class  # raises naming the registered encoders and fusions
-        _check_choice("inference_scheduler", self.inference_scheduler, SCHEDULERS)
-        _check_choice("prediction_type", self.prediction_type, PREDICTION_TYPES)
-        _check_choice("depth_unit", self.depth_unit, ("mm", "m"))
+        check_choice("inference_scheduler", self.inference_scheduler, SCHEDULERS)
+        check_choice("prediction_type", self.prediction_type, PREDICTION_TYPES)
+        check_choice("depth_unit", self.depth_unit, ("mm", "m"))
         if not 0.0 <= self.modality_dropout_p <= 0.5:
             raise ValueError(
                 f"`modality_dropout_p` must be in [0, 0.5] (each branch is dropped with p, never both); "
@@ -348,11 +348,6 @@ class VGDPConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
-
-
-def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ValueError(f"`{name}` must be one of {list(choices)}; got {value!r}.")
 
 
 def _looks_like_depth(key: str, feature: PolicyFeature) -> bool:

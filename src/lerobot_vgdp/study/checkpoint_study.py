@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES, check_choices
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.commands import lerobot_eval_command
 from lerobot_vgdp.study.layout import CELL_INFO, EVAL_INFO, EVAL_LOG, RUNS_DIR, cell_dir
@@ -97,9 +97,9 @@ class StudyConfig:
             raise ValueError("The study needs at least one --policy NAME=CKPT.")
         self.policies = {name: _checked_checkpoint(name, path) for name, path in self.policies.items()}
         self.output_dir = Path(self.output_dir)
-        _check_choices("--tasks", self.tasks, TASK_NAMES)
-        _check_choices("--levels", self.levels, LEVELS)
-        _check_choices("--splits", self.splits, SPLITS)
+        check_choices("--tasks", self.tasks, TASK_NAMES)
+        check_choices("--levels", self.levels, LEVELS)
+        check_choices("--splits", self.splits, SPLITS)
         for name in ("episodes", "image_size", "episode_length"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or value < 1):
@@ -135,16 +135,6 @@ def _checked_checkpoint(name: str, path: str | Path) -> Path:
             "'.../checkpoints/<step>/pretrained_model' folder."
         )
     return path
-
-
-def _check_choices(argument: str, values: list, choices: tuple) -> None:
-    if not values:
-        raise ValueError(f"{argument} must list at least one value; expected some of {list(choices)}.")
-    for value in values:
-        if value not in choices:
-            raise ValueError(f"Unknown value {value!r} in {argument}; expected some of {list(choices)}.")
-    if len(set(values)) != len(values):
-        raise ValueError(f"{argument} lists a value twice: {values}.")
 
 
 class StudyCellError(StudyStepError):

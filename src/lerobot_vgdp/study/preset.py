@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_vgdp.configs import PRESET_DIR
-from lerobot_vgdp.constants import DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.constants import DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES, check_choices
 
 
 class PresetError(ValueError):
@@ -313,9 +313,10 @@ def _typed(raw: dict, key: str, kind: type, where: str) -> Any:
 
 def _choices(raw: dict, key: str, choices: tuple, where: str) -> tuple:
     values = _typed(raw, key, list, where)
-    bad = [v for v in values if v not in choices]
-    if not values or bad or len(set(values)) != len(values):
-        raise PresetError(f"{where}: {key!r} must list distinct values of {list(choices)}, got {values!r}.")
+    try:
+        check_choices(repr(key), values, choices)
+    except ValueError as error:
+        raise PresetError(f"{where}: {error}") from None
     return tuple(values)
 
 
