@@ -27,8 +27,8 @@ PREDICTION_TYPES = ("epsilon", "sample")
 class VGDPAdamConfig(AdamConfig):
     """LeRobot's Adam, by default with torch's fused implementation (``--optimizer.fused``).
 
-    The fused step updates every parameter in one kernel instead of a dozen per tensor: 0.11 s → 0.02 s a step for
-    the cpu preset's 246 tensors on 2 cores. The update is the same Adam; its float32 rounding order differs, so a
+    The fused step updates every parameter in one kernel instead of a dozen per tensor (the measured gain:
+    docs/using.md, "Training speed"). The update is the same Adam; its float32 rounding order differs, so a
     fixed-seed run drifts from a ``fused=false`` one by rounding (``benchmarks/train_step.py`` prints both curves).
     Checkpoints of either resume with either.
     """
