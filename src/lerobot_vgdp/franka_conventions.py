@@ -12,7 +12,35 @@ import numpy as np
 # Feature names of the 8-vector state and action (same on the real robot).
 MOTOR_NAMES: tuple[str, ...] = tuple(f"joint_{i}.pos" for i in range(1, 8)) + ("gripper.pos",)
 
-# Joint ranges (rad), rows = joints 1..7, columns = (low, high): Franka's published limits.
+# Joint ranges (rad), rows = joints 1..7, columns = (low, high), from Franka's datasheets ("Robot and interface
+# specifications", q_min / q_max) of each arm model.
+PANDA_JOINT_LIMITS = np.array(
+    [
+        [-2.8973, 2.8973],
+        [-1.7628, 1.7628],
+        [-2.8973, 2.8973],
+        [-3.0718, -0.0698],
+        [-2.8973, 2.8973],
+        [-0.0175, 3.7525],
+        [-2.8973, 2.8973],
+    ]
+)
+FR3_JOINT_LIMITS = np.array(
+    [
+        [-2.7437, 2.7437],
+        [-1.7837, 1.7837],
+        [-2.9007, 2.9007],
+        [-3.0421, -0.1518],
+        [-2.8065, 2.8065],
+        [0.5445, 4.5169],
+        [-3.0159, 3.0159],
+    ]
+)
+# --robot.model values: "panda" is the Franka Emika Panda (FER), "fr3" the Franka Research 3.
+JOINT_LIMITS_BY_MODEL: dict[str, np.ndarray] = {"panda": PANDA_JOINT_LIMITS, "fr3": FR3_JOINT_LIMITS}
+ROBOT_MODELS: tuple[str, ...] = tuple(JOINT_LIMITS_BY_MODEL)
+# The simulated Panda's ranges (the MuJoCo backend and the vgdp_franka env): the Panda's, with joint 4 kept
+# further from its stretched-out upper limit.
 JOINT_LIMITS = np.array(
     [
         [-2.8973, 2.8973],
@@ -24,6 +52,12 @@ JOINT_LIMITS = np.array(
         [-2.8973, 2.8973],
     ]
 )
+# Neither model's ranges contain the other's (the FR3's joint 6 runs from 0.5445 to 4.5169 rad, the Panda's from
+# -0.0175 to 3.7525). What any Franka arm can reach: GELLO (which does not know the arm model) treats readings
+# beyond it as faults. What every Franka arm can reach: the real robot's limits when its model is not given.
+_LOWS, _HIGHS = (np.stack([limits[:, column] for limits in JOINT_LIMITS_BY_MODEL.values()]) for column in (0, 1))
+ANY_MODEL_JOINT_LIMITS = np.stack([_LOWS.min(axis=0), _HIGHS.max(axis=0)], axis=1)
+SHARED_JOINT_LIMITS = np.stack([_LOWS.max(axis=0), _HIGHS.min(axis=0)], axis=1)
 # Franka's usual "ready" pose: hand 0.49 m above the base, 0.31 m in front of it, pointing down, fingers along y.
 HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 # Each finger slides 0..0.04 m, the opening width is the sum of both.

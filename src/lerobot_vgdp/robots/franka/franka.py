@@ -6,11 +6,15 @@ width, m) and per camera ``<cam>`` (H,W,3) RGB + ``<cam>_depth`` (H,W,1) uint16 
 as absolute targets, which is what GELLO produces and what a policy trained on these datasets outputs.
 
 Safety, in ``send_action``: non-finite or missing values are refused; an observation older than
-``max_observation_age_s`` (state or any camera) is refused; joint targets are clamped into the joint limits
-and to ``max_joint_step_rad`` around the measured pose, so the first move ramps from wherever the arm is.
-Every refusal, and every failed ``get_observation`` (a dropped camera frame), holds the arm where it is
-before raising. ``disconnect`` (which LeRobot's scripts call in their ``finally``, also after Ctrl-C) holds
-the arm and closes cameras.
+``max_observation_age_s`` (state or any camera) is refused; the first action after connecting is refused when
+it is further than ``max_start_offset_rad`` from the arm; joint targets are clamped into the model's joint
+limits and to ``max_joint_step_rad`` around the measured pose, so moves ramp from wherever the arm is; a step
+that would take the hand out of the workspace box or an arm point below the table plane is cut back to the
+boundary. Every refusal, and every failed ``get_observation`` (a dropped camera frame), holds the arm where it
+is before raising the original error. ``disconnect`` (which LeRobot's scripts call in their ``finally``, also
+after Ctrl-C, before the teleoperator's disconnect and the dataset push) holds the arm and closes the cameras,
+and logs what fails there instead of raising it, so LeRobot's cleanup always runs to its end. ``hold`` (LeRobot
+0.7's command hold, called by its rollout while no action is due) brakes the arm where it is.
 """
 
 import logging
@@ -21,13 +25,20 @@ from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_vgdp.cameras.realsense_rgbd import RealSenseRGBDCamera
-from lerobot_vgdp.franka_conventions import MOTOR_NAMES
+from lerobot_vgdp.franka_conventions import JOINT_LIMITS, JOINT_LIMITS_BY_MODEL, MOTOR_NAMES, SHARED_JOINT_LIMITS
 
 from .command_log import CommandLog
 from .config_franka import FrankaConfig
 from .dataset_camera_params import write_camera_params_into_open_datasets
 from .franky_backend import FrankyBackend
-from .safety import StaleObservationError, action_to_vector, limit_targets
+from .safety import (
+    StaleObservationError,
+    Workspace,
+    action_to_vector,
+    check_start_offset,
+    keep_in_workspace,
+    limit_targets,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -38,11 +49,20 @@ def _make_backend(config: FrankaConfig):
         from .mujoco_backend import MujocoFrankaBackend
 
         return MujocoFrankaBackend(config.cameras)
-    backend = FrankyBackend(
-        config.robot_ip, config.relative_dynamics_factor, config.gripper_speed, config.gripper_width_deadband
-    )
+    backend = FrankyBackend(config)
     backend.cameras = {name: RealSenseRGBDCamera(name, cam) for name, cam in config.cameras.items()}
     return backend
+
+
+def _joint_limits(config: FrankaConfig) -> np.ndarray:
+    """The simulated Panda's ranges, a real arm's datasheet limits, or those both models share."""
+    if config.backend == "mujoco":
+        return JOINT_LIMITS
+    if config.model is None:
+        logger.warning("Franka: no --robot.model given; the targets keep to the joint limits both the Panda and "
+                       "the FR3 share. Pass --robot.model=panda or --robot.model=fr3 for the arm's own.")
+        return SHARED_JOINT_LIMITS
+    return JOINT_LIMITS_BY_MODEL[config.model]
 
 
 class Franka(Robot):
@@ -50,6 +70,9 @@ class Franka(Robot):
 
     config_class = FrankaConfig
     name = "franka"
+    # LeRobot 0.7's rollout holds the arm through hold() while no action is due (waiting for the policy, a fault,
+    # the end of a segment); LeRobot 0.6 has neither attribute nor call.
+    supports_command_hold = True
 
     def __init__(self, config: FrankaConfig):
         super().__init__(config)
@@ -60,6 +83,11 @@ class Franka(Robot):
         self._state: np.ndarray | None = None
         self._observed_at: float | None = None
         self._command_log: CommandLog | None = None
+        self.joint_limits = _joint_limits(config)
+        self.workspace = Workspace(np.asarray(config.workspace_min_m), np.asarray(config.workspace_max_m),
+                                   config.table_height_m + config.table_clearance_m)
+        self._started = False  # whether an action was sent since connect (the start-offset check is due)
+        self._workspace_cut = ""
 
     @property
     def observation_features(self) -> dict[str, type | tuple]:
@@ -99,6 +127,7 @@ class Franka(Robot):
         if self.config.command_log_path is not None:
             self._command_log = CommandLog(self.config.command_log_path)
         self._connected = True
+        self._started = False
         write_camera_params_into_open_datasets(self.name, self.cameras)
         logger.info(f"{self} connected ({self.config.backend} backend, cameras {sorted(self.cameras)}).")
 
@@ -109,7 +138,7 @@ class Franka(Robot):
         except BaseException:
             # A camera dropped its frame or the arm stopped answering: the caller will not send a new target,
             # so the arm must not keep driving towards the last one.
-            self.backend.hold()
+            self._hold_quietly()
             raise
 
     def _read_observation(self) -> dict:
@@ -128,17 +157,39 @@ class Franka(Robot):
         try:
             requested = action_to_vector(action)
             self._check_observation_is_fresh()
-            targets = limit_targets(
-                requested, self._state, self.config.max_joint_step_rad, self.config.joint_limit_margin_rad
-            )
+            if not self._started:
+                check_start_offset(requested, self._state, self.config.max_start_offset_rad)
+            targets = limit_targets(requested, self._state, self.config.max_joint_step_rad,
+                                    self.config.joint_limit_margin_rad, self.joint_limits)
+            targets, cut = keep_in_workspace(targets, self._state, self.workspace)
+            self._report_workspace_cut(cut)
             self.backend.command(targets)
+            self._started = True
         except BaseException:
-            # Whatever went wrong (bad action, stale picture, Ctrl-C mid-command): stop where we are.
-            self.backend.hold()
+            # Whatever went wrong (bad action, stale picture, motion error, Ctrl-C mid-command): stop where we are.
+            self._hold_quietly()
             raise
         if self._command_log is not None:
             self._command_log.write(self._state, requested, targets)
         return dict(zip(MOTOR_NAMES, targets.tolist(), strict=True))
+
+    @check_if_not_connected
+    def hold(self) -> None:
+        """Brakes the arm to a stop where it is (LeRobot 0.7's command hold); the next action moves it again."""
+        self.backend.hold()
+
+    def _report_workspace_cut(self, cut: str) -> None:
+        # Once per excursion, not 30 times a second.
+        if cut and not self._workspace_cut:
+            logger.warning(f"Franka: the target leaves the workspace ({cut}); the arm stops at the boundary.")
+        self._workspace_cut = cut
+
+    def _hold_quietly(self) -> None:
+        """Holds the arm; a failure to do so is logged, so the error that made us hold is the one raised."""
+        try:
+            self.backend.hold()
+        except Exception as error:
+            logger.error(f"Franka: holding the arm failed: {error}")
 
     def _check_observation_is_fresh(self) -> None:
         if self._observed_at is None:
@@ -156,18 +207,25 @@ class Franka(Robot):
 
     @check_if_not_connected
     def disconnect(self) -> None:
-        write_camera_params_into_open_datasets(self.name, self.cameras)
+        _log_failure("writing the camera parameters into the dataset",
+                     lambda: write_camera_params_into_open_datasets(self.name, self.cameras))
         self._close()
         logger.info(f"{self} disconnected.")
 
     def _close(self) -> None:
-        try:
-            self.backend.disconnect()
-        finally:
-            for camera in self.cameras.values():
-                if camera.is_connected:
-                    camera.disconnect()
-            if self._command_log is not None:
-                self._command_log.close()
-                self._command_log = None
-            self._connected = False
+        # Every part is closed even when another fails; nothing here raises past LeRobot's cleanup.
+        _log_failure("stopping the arm", self.backend.disconnect)
+        for name, camera in self.cameras.items():
+            if camera.is_connected:
+                _log_failure(f"closing camera '{name}'", camera.disconnect)
+        if self._command_log is not None:
+            _log_failure("closing the command log", self._command_log.close)
+            self._command_log = None
+        self._connected = False
+
+
+def _log_failure(what: str, action) -> None:
+    try:
+        action()
+    except Exception as error:
+        logger.error(f"Franka: {what} failed on disconnect: {error!r}")

@@ -7,16 +7,41 @@ trajectory generation and lets a new ``JointMotion`` preempt the running one asy
 exactly "a new joint target every step", with velocity/acceleration/jerk limits applied by the library on
 top of our own clamps.
 
-This adapter is deliberately thin: connect, read joints + gripper width, send a joint target, hold.
+What franky leaves to the caller, and how it is handled here:
+
+- **Motion errors.** An asynchronous motion's error (a reflex after a collision, a limit violation) is raised
+  by franky at the next ``move`` or ``join_motion``, i.e. at the next step. It is caught there, the controller
+  is brought out of the error state with franky's ``recover_from_errors`` (automatic error recovery), and the
+  original error is reported once: raised as :class:`FrankaMotionError` (``on_motion_error=stop``) or logged
+  (``recover``). Holding the arm is where a motion error that no step has met yet surfaces (franky raises it
+  at the stop motion's ``move``, before starting it): it is logged and recovered from there, and holding
+  never raises; with ``on_motion_error=stop`` the next step then raises it, so a hold between steps (LeRobot
+  0.7's rollout holds while the policy computes) cannot let the session go on past a reflex.
+- **The gripper** runs off the control loop (:mod:`.franky_gripper`): a width target never blocks a step.
 """
 
 import logging
+import time
 
 import numpy as np
+
+from .config_franka import FrankaConfig
+from .franky_gripper import GripperController, GripperSettings
 
 logger = logging.getLogger(__name__)
 
 INSTALL_HINT = "pip install 'lerobot_policy_vgdp[real]'  (installs franky-control and pyrealsense2)"
+# After an automatic error recovery the state can lag by a packet; look again this long before giving up.
+RECOVERY_SETTLE_S = 0.05
+MANUAL_RECOVERY_HINT = (
+    "Automatic error recovery failed: the robot needs you. If the user stop (enabling device) is pressed, release "
+    "it; if a joint is at its limit, guide the arm back by hand (Desk: Programming mode, press the guiding "
+    "buttons); then acknowledge the error in Desk and start again."
+)
+
+
+class FrankaMotionError(RuntimeError):
+    """The controller aborted a motion (reflex, limit violation, network); the message is franky's error."""
 
 
 def import_franky():
@@ -30,65 +55,125 @@ def import_franky():
     return franky
 
 
+def gripper_settings(config: FrankaConfig) -> GripperSettings:
+    return GripperSettings(
+        speed=config.gripper_speed, force=config.gripper_force_n, epsilon_inner=config.gripper_epsilon_inner_m,
+        epsilon_outer=config.gripper_epsilon_outer_m, deadband=config.gripper_width_deadband,
+        command_timeout_s=config.gripper_command_timeout_s,
+    )
+
+
 class FrankyBackend:
-    """Joint-position control of a Franka arm and its hand over FCI.
+    """Joint-position control of a Franka arm and its hand over FCI; configured by :class:`FrankaConfig`."""
 
-    Args:
-        robot_ip: FCI address of the control box.
-        relative_dynamics_factor: Fraction (0, 1] of Franka's velocity/acceleration/jerk limits franky may use.
-        gripper_speed: Finger speed (m/s) for width targets.
-        gripper_width_deadband: Width changes (m) smaller than this are not sent, so the hand is not
-            re-commanded every step.
-    """
-
-    def __init__(
-        self, robot_ip: str, relative_dynamics_factor: float, gripper_speed: float, gripper_width_deadband: float
-    ):
-        self.robot_ip = robot_ip
-        self.relative_dynamics_factor = relative_dynamics_factor
-        self.gripper_speed = gripper_speed
-        self.gripper_width_deadband = gripper_width_deadband
+    def __init__(self, config: FrankaConfig):
+        self.config = config
         self.cameras: dict = {}
         self._franky = None
         self._robot = None
-        self._gripper = None
-        self._last_gripper_target: float | None = None
+        self._gripper: GripperController | None = None
+        self._error_met_holding: Exception | None = None  # raised by the next command (on_motion_error=stop)
 
     def connect(self) -> None:
         franky = import_franky()
+        realtime = franky.RealtimeConfig.Enforce if self.config.realtime else franky.RealtimeConfig.Ignore
         try:
-            self._robot = franky.Robot(self.robot_ip)
-            self._gripper = franky.Gripper(self.robot_ip)
-        except Exception as error:  # libfranka raises its own NetworkException / franky.FrankaException
+            self._robot = franky.Robot(self.config.robot_ip, realtime_config=realtime)
+            gripper = franky.Gripper(self.config.robot_ip)
+        except franky.RealtimeException as error:
             raise ConnectionError(
-                f"Franka: could not connect to the control box at {self.robot_ip} ({error}). Check the network "
-                "cable, that FCI is activated in Desk and that the joints are unlocked."
+                f"Franka: franky refuses to run without real-time scheduling ({error}). Boot a PREEMPT_RT kernel "
+                "and add your user to the 'realtime' group (docs/real_robot.md, 'Install'); "
+                "--robot.realtime=false only for the simulated Franka."
+            ) from error
+        except franky.IncompatibleVersionException as error:
+            raise ConnectionError(
+                f"Franka: franky's libfranka does not match the robot's server version ({error}). Install the "
+                "franky wheel built for it (docs/real_robot.md, 'Install')."
+            ) from error
+        except Exception as error:  # libfranka raises its own NetworkException / franky.Exception
+            raise ConnectionError(
+                f"Franka: could not connect to the control box at {self.config.robot_ip} ({error}). Check the "
+                "network cable, that FCI is activated in Desk and that the joints are unlocked."
             ) from error
         self._franky = franky
-        self._robot.recover_from_errors()
-        self._robot.relative_dynamics_factor = self.relative_dynamics_factor
+        self._recover_or_raise("connecting")
+        self._robot.relative_dynamics_factor = self.config.relative_dynamics_factor
+        self._robot.set_collision_behavior(self.config.collision_torque_thresholds_nm,
+                                           self.config.collision_force_thresholds_n)
+        self._gripper = GripperController(gripper, gripper_settings(self.config))
 
     def read_state(self) -> np.ndarray:
         joints = np.asarray(self._robot.current_joint_state.position, dtype=np.float64)
-        return np.append(joints, float(self._gripper.width))
+        return np.append(joints, self._gripper.width)
 
     def command(self, targets: np.ndarray) -> None:
-        self._robot.move(self._franky.JointMotion(targets[:7].tolist()), asynchronous=True)
-        width = float(targets[7])
-        if self._last_gripper_target is None or abs(width - self._last_gripper_target) > self.gripper_width_deadband:
-            self._gripper.move_async(width, self.gripper_speed)
-            self._last_gripper_target = width
+        """Sends the joint targets (replacing the running motion) and the width target; never blocks on the hand."""
+        if self._error_met_holding is not None:
+            error, self._error_met_holding = self._error_met_holding, None
+            raise FrankaMotionError(
+                f"Franka: {error}, met while holding the arm; the controller was recovered and the arm holds. This "
+                "session stops (--robot.on_motion_error=recover goes on instead). See docs/real_robot.md, "
+                "'After a reflex'."
+            ) from error
+        self._gripper.request(float(targets[7]))
+        try:
+            self._robot.move(self._franky.JointMotion(targets[:7].tolist()), asynchronous=True)
+        except self._franky.Exception as error:
+            self._handle_motion_error(error)
+        self._gripper.raise_if_failed()
 
     def hold(self) -> None:
-        """Replaces the running motion by one to the current joint positions, i.e. brakes to a stop."""
+        """Brakes the arm to a stop (franky's ``JointStopMotion``) and waits until it stands. Never raises: an
+        error that surfaces here is reported and recovered from instead."""
         if self._robot is None:
             return
-        current = np.asarray(self._robot.current_joint_state.position, dtype=np.float64)
-        self._robot.move(self._franky.JointMotion(current.tolist()), asynchronous=True)
-        self._robot.join_motion()
+        try:
+            self._robot.move(self._franky.JointStopMotion(), asynchronous=True)
+            self._robot.join_motion()
+        except Exception as error:  # franky's motion errors, or a lost connection (the controller stops then)
+            logger.error(f"Franka: {error} (last motion errors: {self._last_motion_errors()})")
+            try:
+                self._recover_or_raise("holding")
+            except FrankaMotionError as failure:
+                logger.error(str(failure))
+            if self.config.on_motion_error == "stop":
+                self._error_met_holding = error
 
     def disconnect(self) -> None:
+        """Holds the arm and stops the gripper threads; reports problems instead of raising them."""
         try:
             self.hold()
-        finally:
+        finally:  # also after Ctrl-C during the hold
+            if self._gripper is not None:
+                self._gripper.close()
             self._robot = self._gripper = None
+
+    def _handle_motion_error(self, error: Exception) -> None:
+        report = f"Franka: {error} (last motion errors: {self._last_motion_errors()})"
+        self._recover_or_raise("a motion error", cause=error, report=report)
+        if self.config.on_motion_error == "stop":
+            raise FrankaMotionError(
+                f"{report}. The controller was recovered and the arm holds; this session stops "
+                "(--robot.on_motion_error=recover goes on instead). See docs/real_robot.md, 'After a reflex'."
+            ) from error
+        logger.error(f"{report}. Recovered; going on from where the arm stopped (--robot.on_motion_error=recover).")
+
+    def _recover_or_raise(self, during: str, cause: Exception | None = None, report: str = "") -> None:
+        """Runs automatic error recovery if the robot has errors; raises FrankaMotionError if they remain."""
+        try:
+            if not self._robot.has_errors and cause is None:
+                return
+            if not self._robot.recover_from_errors():
+                time.sleep(RECOVERY_SETTLE_S)
+                if self._robot.has_errors:
+                    raise RuntimeError(f"errors remain: {self._last_motion_errors()}")
+        except Exception as failure:  # franky.CommandException when the robot needs a manual recovery
+            raise FrankaMotionError(f"{report or 'Franka'} (while {during}): {failure}. {MANUAL_RECOVERY_HINT}") \
+                from (cause or failure)
+
+    def _last_motion_errors(self) -> str:
+        try:
+            return str(self._robot.state.last_motion_errors)
+        except Exception as error:  # the state may be unreadable after a network loss
+            return f"unreadable: {error}"

@@ -1,0 +1,227 @@
+"""The franky backend's gripper and error handling, through franky and libfranka against the simulated Franka.
+
+The simulated Franka blocks like the real hand (a ``move`` against an object never returns) and aborts motions
+by reflex like the real controller (see :mod:`lerobot_vgdp.robots.franka.simulated_franka`), so these tests
+see what a fake that returns at once cannot: a stalled control loop, a buried error, a cleanup that raises.
+"""
+
+import logging
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, MOTOR_NAMES
+from lerobot_vgdp.robots.franka import FrankaConfig, FrankaMotionError, GripperError
+from lerobot_vgdp.robots.franka.franka import Franka
+
+pytest.importorskip("franky", reason="the franky backend's tests need franky-control (test extra)")
+pytest.importorskip("franky_sim", reason="the simulated Franka needs franky-sim (test extra)")
+
+from test_rgbd_camera_realsense import realsense  # noqa: E402, F401  (the fixture faking pyrealsense2)
+
+from lerobot_vgdp.robots.franka.simulated_franka import SimulatedFranka  # noqa: E402
+
+# A stalled control loop (a gripper command that blocks) must fail the test, not hang the suite.
+pytestmark = pytest.mark.timeout(90, method="thread")  # "signal" cannot interrupt a blocked libfranka call
+FPS = 30
+PERIOD_S = 1 / FPS
+OBJECT_WIDTH = 0.03
+
+
+@pytest.fixture
+def sim():
+    with SimulatedFranka() as simulated:
+        yield simulated
+
+
+@pytest.fixture
+def connect(sim):
+    """Makes and connects Franka robots on the simulated arm; disconnects them before the arm goes away."""
+    robots = []
+
+    def make(**overrides) -> Franka:
+        config = FrankaConfig(**{"backend": "franky", "robot_ip": sim.hostname, "model": "fr3", "realtime": False,
+                                 "cameras": {}, **overrides})
+        robots.append(Franka(config))
+        robots[-1].connect()
+        return robots[-1]
+
+    yield make
+    for robot in robots:
+        if robot.is_connected:
+            robot.disconnect()
+
+
+def _step(robot: Franka, joints: np.ndarray, width: float) -> float:
+    """One control-loop step as LeRobot's loops do it: observe, then act. Returns its duration (s)."""
+    start = time.perf_counter()
+    robot.get_observation()
+    robot.send_action(dict(zip(MOTOR_NAMES, np.append(joints, width).tolist(), strict=True)))
+    return time.perf_counter() - start
+
+
+def _run_loop(robot: Franka, seconds: float, width_at, joints_at=lambda t: HOME_QPOS) -> list[float]:
+    durations, start = [], time.monotonic()
+    while (elapsed := time.monotonic() - start) < seconds:
+        durations.append(_step(robot, joints_at(elapsed), width_at(elapsed)))
+        time.sleep(max(0.0, PERIOD_S - durations[-1]))
+    return durations
+
+
+def _wait_for(condition, timeout_s: float = 5.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+def test_a_gripper_command_never_delays_a_30_hz_step(sim, connect):
+    # Slow fingers (8 s for the full stroke) and a trigger that flips every 0.4 s against an object: each new
+    # command finds the previous one running, which is where franky's move_async waits and libfranka blocks.
+    robot = connect(gripper_speed=0.01)
+    sim.place_object(OBJECT_WIDTH)
+    durations = _run_loop(robot, 3.0, lambda t: 0.0 if int(t / 0.4) % 2 == 0 else GRIPPER_MAX_WIDTH,
+                          joints_at=lambda t: HOME_QPOS + np.array([0.1 * np.sin(t), 0, 0, 0, 0, 0, 0]))
+    # At least the first grasp and the opening that had to stop it (more where the machine keeps up).
+    assert [command[0] for command in sim.gripper_commands[:2]] == ["grasp", "move"], sim.gripper_commands
+    assert max(durations) < PERIOD_S, f"a step took {max(durations) * 1e3:.1f} ms (> {PERIOD_S * 1e3:.1f} ms)"
+    robot.disconnect()
+
+
+def test_closing_grasps_with_the_force_limit_and_opening_moves(sim, connect):
+    robot = connect(gripper_force_n=35.0)
+    sim.place_object(OBJECT_WIDTH)
+    durations = _run_loop(robot, 1.5, lambda t: 0.0)  # trigger squeezed: fingers close on the object
+    assert sim.gripper_commands[-1] == ("grasp", 0.0, 0.05, 35.0, 0.005, GRIPPER_MAX_WIDTH)
+    assert robot.get_observation()["gripper.pos"] == pytest.approx(OBJECT_WIDTH, abs=0.002)
+    sim.remove_object()
+    durations += _run_loop(robot, 1.5, lambda t: GRIPPER_MAX_WIDTH)  # released: the hand opens
+    assert sim.gripper_commands[-1] == ("move", GRIPPER_MAX_WIDTH, 0.05)
+    _wait_for(lambda: robot.get_observation()["gripper.pos"] > GRIPPER_MAX_WIDTH - 0.002, what="the hand to open")
+    assert max(durations) < PERIOD_S
+    robot.disconnect()
+
+
+def test_a_running_grasp_gives_way_to_an_opening_target(sim, connect):
+    # At 5 mm/s a full grasp takes 16 s; releasing the trigger after 0.5 s must stop it and open the hand now.
+    robot = connect(gripper_speed=0.005)
+    durations = _run_loop(robot, 0.5, lambda t: 0.0)
+    closed_to = sim.finger_width
+    assert closed_to < GRIPPER_MAX_WIDTH - 0.001, "the grasp did not start"
+    durations += _run_loop(robot, 1.0, lambda t: GRIPPER_MAX_WIDTH)
+    assert sim.gripper_commands[-1] == ("move", GRIPPER_MAX_WIDTH, 0.005)
+    assert sim.finger_width > closed_to, "the hand kept closing instead of opening"
+    assert max(durations) < PERIOD_S
+    robot.disconnect()
+
+
+def test_a_gripper_command_that_runs_too_long_is_stopped_once(sim, connect, caplog):
+    robot = connect(gripper_speed=0.005, gripper_command_timeout_s=0.4)
+    _run_loop(robot, 1.5, lambda t: 0.0)
+    warnings = [r.getMessage() for r in caplog.records if "still running after 0.4 s" in r.getMessage()]
+    assert len(warnings) == 1, warnings  # stopped, and not sent again for the same target
+    assert len(sim.gripper_commands) == 1
+    width = sim.finger_width
+    time.sleep(0.3)
+    assert sim.finger_width == pytest.approx(width, abs=2e-4), "the stopped hand still moves"
+    robot.disconnect()
+
+
+def test_gripper_errors_are_reported_not_dropped(sim, connect, caplog):
+    # With a narrow outer epsilon, a grasp that stops on the object fails (libfranka: "Command failed!").
+    robot = connect(gripper_epsilon_outer_m=0.005)
+    sim.place_object(OBJECT_WIDTH)
+    with pytest.raises(GripperError, match=r"grasp\(0.0000 m\) failed: libfranka gripper: Command failed"):
+        _run_loop(robot, 3.0, lambda t: 0.0)
+    assert [r for r in caplog.records if r.levelno == logging.ERROR and "Command failed" in r.getMessage()]
+    robot.disconnect()
+
+
+def _ramp_and_reflex(sim: SimulatedFranka, robot: Franka) -> None:
+    """Starts a motion, then the controller aborts it by a reflex (a collision), and franky has seen it: its
+    control loop has ended with the error (else, on a loaded machine, the next step may still find the motion
+    running and the error would surface a step later)."""
+    _step(robot, HOME_QPOS + np.array([0.05, 0, 0, 0, 0, 0, 0]), GRIPPER_MAX_WIDTH)
+    sim.trigger_reflex(("cartesian_reflex",))
+    arm = robot.backend._robot
+    _wait_for(lambda: arm.has_errors and not arm.is_in_control, what="franky to see the reflex")
+
+
+def test_a_reflex_mid_motion_is_reported_once_and_the_session_stops_cleanly(sim, connect, caplog):
+    robot = connect()
+    _ramp_and_reflex(sim, robot)
+    with pytest.raises(FrankaMotionError, match=r"motion aborted by reflex.*cartesian_reflex.*recovered") as raised:
+        _step(robot, HOME_QPOS + np.array([0.1, 0, 0, 0, 0, 0, 0]), GRIPPER_MAX_WIDTH)
+    assert "franky" in type(raised.value.__cause__).__module__  # franky's own ControlException, chained
+    assert not sim.in_reflex, "the controller was left in the reflex state"
+    robot.disconnect()  # LeRobot's cleanup: must return
+    # The hold after the error did not start a motion in the reflex state (which raises "command not possible"
+    # and buries the reflex), and nothing else was reported: the error was raised once.
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR], [r.getMessage() for r in caplog.records]
+
+
+def test_a_reflex_met_while_holding_stops_the_session_at_the_next_step(sim, connect):
+    # LeRobot 0.7's rollout holds the arm (robot.hold()) while the policy computes: the reflex surfaces there.
+    robot = connect()
+    _ramp_and_reflex(sim, robot)
+    robot.hold()  # reports and recovers, never raises
+    assert not sim.in_reflex
+    with pytest.raises(FrankaMotionError, match=r"motion aborted by reflex.*met while holding the arm"):
+        _step(robot, HOME_QPOS + np.array([0.1, 0, 0, 0, 0, 0, 0]), GRIPPER_MAX_WIDTH)
+    _step(robot, HOME_QPOS, GRIPPER_MAX_WIDTH)  # raised once: the step after it moves the arm again
+    robot.disconnect()
+
+
+def test_on_motion_error_recover_logs_once_and_goes_on(sim, connect, caplog):
+    robot = connect(on_motion_error="recover")
+    _ramp_and_reflex(sim, robot)
+    target = HOME_QPOS + np.array([0.15, 0, 0, 0, 0, 0, 0])
+    _run_loop(robot, 2.5, lambda t: GRIPPER_MAX_WIDTH, joints_at=lambda t: target)
+    reports = [r for r in caplog.records if r.levelno >= logging.ERROR]
+    assert len(reports) == 1 and "aborted by reflex" in reports[0].getMessage()
+    assert sim.joint_positions[0] > 0.1, "the arm did not go on after the recovery"
+    robot.disconnect()
+
+
+def test_disconnect_after_an_unreported_error_returns_and_reports_it(sim, connect, caplog):
+    # The reflex has not surfaced yet (no step since): disconnect's hold meets it, reports it and recovers.
+    robot = connect()
+    _ramp_and_reflex(sim, robot)
+    robot.disconnect()
+    assert not robot.is_connected and not sim.in_reflex
+    reports = [r.getMessage() for r in caplog.records if r.levelno >= logging.ERROR]
+    assert len(reports) == 1 and "aborted by reflex" in reports[0]
+
+
+def test_disconnect_returns_when_the_robot_needs_a_manual_recovery(sim, connect, caplog):
+    robot = connect()
+    sim.refuse_recovery()
+    _ramp_and_reflex(sim, robot)
+    with pytest.raises(FrankaMotionError, match="Automatic error recovery failed: the robot needs you"):
+        _step(robot, HOME_QPOS, GRIPPER_MAX_WIDTH)
+    robot.disconnect()  # the robot is still in reflex: disconnect logs and returns
+    assert not robot.is_connected and sim.in_reflex
+    assert any("needs you" in r.getMessage() for r in caplog.records if r.levelno >= logging.ERROR)
+
+
+def test_disconnect_closes_everything_when_a_camera_fails_to_close(sim, connect, realsense, caplog,  # noqa: F811
+                                                                   monkeypatch):
+    # The camera's USB link drops before the session ends: pyrealsense2's stop() raises. LeRobot's cleanup goes on.
+    from test_rgbd_camera_realsense import EXTRINSICS, HEIGHT, SERIAL, WIDTH
+
+    from lerobot_vgdp.cameras import RealSenseRGBDCameraConfig
+
+    camera = RealSenseRGBDCameraConfig(serial_number_or_name=SERIAL, extrinsics=EXTRINSICS, width=WIDTH, height=HEIGHT)
+    robot = connect(cameras={"wrist": camera})
+    robot.get_observation()
+
+    def unplugged(self):
+        raise RuntimeError("No device connected")
+
+    monkeypatch.setattr(sys.modules["pyrealsense2"].pipeline, "stop", unplugged)
+    robot.disconnect()
+    assert not robot.is_connected and robot.backend._robot is None
+    assert any("closing camera 'wrist' failed" in r.getMessage() for r in caplog.records if r.levelno >= logging.ERROR)
