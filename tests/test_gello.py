@@ -121,9 +121,11 @@ def test_reading_outside_the_calibrated_range_is_a_clear_error(device, monkeypat
 def test_missing_port_and_unplugged_servo_give_clear_errors(tmp_path):
     with pytest.raises(ConnectionError, match="GELLO: no Dynamixel bus answering on port '/dev/does-not-exist'"):
         Gello(GelloConfig(port="/dev/does-not-exist", calibration_dir=tmp_path)).connect()
-    missing = pytest.raises(ConnectionError, match="Missing motor IDs")
-    with SimulatedGelloDevice(unplugged_ids=(8,)) as unplugged, missing:
-        Gello(GelloConfig(port=unplugged.port, calibration_dir=tmp_path)).connect()
+    with SimulatedGelloDevice(unplugged_ids=(8,)) as unplugged:
+        gello = Gello(GelloConfig(port=unplugged.port, calibration_dir=tmp_path))
+        with pytest.raises(ConnectionError, match="Missing motor IDs"):
+            gello.connect()
+        assert not gello.is_connected, "the port stayed open behind the failed connect"
 
 
 def test_connect_without_calibration_names_the_calibrate_command(device, tmp_path):
@@ -135,10 +137,17 @@ def test_connect_without_calibration_names_the_calibrate_command(device, tmp_pat
 
 
 def test_bad_config_is_rejected():
-    with pytest.raises(ValueError, match="joint_signs must each be"):
+    with pytest.raises(ValueError, match=r"--teleop.joint_signs must be \+1 or -1 each; got \[1, 1, 1, 1, 1, 0, 1\]"):
         GelloConfig(port="x", joint_signs=[1, 1, 1, 1, 1, 0, 1])
-    with pytest.raises(ValueError, match="7 joint_ids"):
+    with pytest.raises(ValueError, match=r"--teleop.joint_ids must be 7 values .*; got \[1, 2, 3\]"):
         GelloConfig(port="x", joint_ids=[1, 2, 3])
+    with pytest.raises(ValueError, match="--teleop.baudrate must be one of .*; got 12345"):
+        GelloConfig(port="x", baudrate=12345)
+    builds = r"\('standard', 'standard_j2_reversed', 'franka_gello'\)"
+    with pytest.raises(ValueError, match=rf"--teleop.build must be one of {builds}; got 'ur5'"):
+        GelloConfig(port="x", build="ur5")
+    with pytest.raises(ValueError, match="8 distinct Dynamixel ids"):
+        GelloConfig(port="x", gripper_id=7)
 
 
 def test_lerobot_makes_the_teleoperator_from_its_config(tmp_path):

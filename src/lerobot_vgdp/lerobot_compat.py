@@ -46,3 +46,21 @@ def install_model_card_section(section) -> None:
 
     generate_model_card.vgdp_section = True
     train_utils.generate_model_card = generate_model_card
+
+
+def dynamixel_bus(port: str, motors: dict, baudrate: int):
+    """A Dynamixel bus on ``port`` that opens at ``baudrate`` and writes that rate into the servos it sets up
+    (``setup_motor``), with no calibration handed to it. 0.7: ``lerobot.motors.SerialMotorsBus`` (rustypot;
+    ``DynamixelMotorsBus`` is a deprecated alias there), opening at its ``default_baudrate``. 0.6:
+    ``DynamixelMotorsBus`` (the Dynamixel SDK), whose port opens at its port handler's rate instead."""
+    if is_lerobot_07():
+        from lerobot.motors import SerialMotorsBus
+
+        bus = SerialMotorsBus(port=port, motors=motors, calibration=None)
+    else:
+        from lerobot.motors.dynamixel import DynamixelMotorsBus
+
+        bus = DynamixelMotorsBus(port=port, motors=motors, calibration=None)
+        bus.port_handler.baudrate = baudrate
+    bus.default_baudrate = baudrate
+    return bus

@@ -1,50 +1,66 @@
-"""GELLO leader arm for the Franka, read through LeRobot's own ``DynamixelMotorsBus``.
+"""GELLO leader arm for the Franka, read through LeRobot's own Dynamixel bus (``SerialMotorsBus`` on LeRobot 0.7,
+``DynamixelMotorsBus`` on 0.6; see :func:`lerobot_vgdp.lerobot_compat.dynamixel_bus`).
 
-Mapping (GELLO's convention): ``angle = sign * (ticks * 2π/4096) - offset`` per joint, and the trigger's
-raw position is interpolated linearly between its calibrated open (0.08 m) and closed (0 m) positions.
+Mapping: gello_software's ``angle = sign · (raw − offset)`` per joint (see :mod:`.mapping`), and the trigger's
+raw position interpolated linearly between its calibrated open (0.08 m) and closed (0 m) positions.
 
-Calibration (``lerobot-calibrate --teleop.type=gello --teleop.port=...``): hold GELLO at the Franka home
-pose, then squeeze the trigger. Each joint offset is the multiple of π/2 nearest to ``sign * reading -
-home_angle``. This is GELLO's approach: the servo horns are mounted in quarter-turn steps, so rounding
-removes the few degrees by which a hand-held pose misses the home pose, instead of baking that error into
-every later reading (what the exact difference would do). A joint further than
-``max_calibration_error_rad`` from the pose is refused, because then the rounding could pick the wrong
-quarter turn.
+Setup (``lerobot-setup-motors --teleop.type=gello --teleop.port=...``): LeRobot's motor setup, one servo at a
+time, gripper first: each gets its id and ``--teleop.baudrate`` (default 57,600, gello_software's and the
+XL330's factory rate) written into its EEPROM.
 
-The calibration is stored in LeRobot's format (``MotorCalibration`` per servo, under
-``HF_LEROBOT_CALIBRATION/teleoperators/gello/<id>.json``): ``homing_offset`` holds the offset in ticks (a
-multiple of 1024), ``drive_mode`` the sign (0 = +1, 1 = -1) and ``range_min``/``range_max`` the ticks of the
-Franka joint limits (for the trigger: its open/closed ticks), i.e. the calibrated range.
+Calibration (``lerobot-calibrate --teleop.type=gello --teleop.port=...``): hold GELLO at the calibration pose
+(the Franka home pose by default), then squeeze the trigger. Each joint offset is the multiple of π/2 that
+makes the reading closest to the pose angle, as gello_software's ``gello_get_offset.py`` finds it: the servo
+horns are mounted in quarter-turn steps, so rounding removes the few degrees by which a hand-held pose misses
+the pose instead of baking that error into every later reading. A joint further than
+``max_calibration_error_rad`` from the pose is refused (the rounding could pick the wrong quarter turn).
+With ``--teleop.joint_offsets`` (gello_software's values) those offsets are checked against the pose and used.
 """
 
 import logging
-import math
 
 import draccus
 import numpy as np
 from lerobot.motors import Motor, MotorCalibration, MotorNormMode
-from lerobot.motors.dynamixel import DynamixelMotorsBus
 from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
-from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, JOINT_LIMITS, MOTOR_NAMES
+from lerobot_vgdp.franka_conventions import ANY_MODEL_JOINT_LIMITS, GRIPPER_MAX_WIDTH, MOTOR_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
+from lerobot_vgdp.lerobot_compat import dynamixel_bus
 
-from .config_gello import GelloConfig
+from .config_gello import FACTORY_BAUDRATE, SUPPORTED_BAUDRATES, GelloConfig
+from .mapping import (
+    RAD_PER_TICK,
+    gello_software_offsets,
+    joint_angle,
+    joint_calibration,
+    quarter_turn_offset,
+    upgrade_legacy_calibration,
+)
 
 logger = logging.getLogger(__name__)
 
-TICKS_PER_TURN = 4096
-RAD_PER_TICK = 2 * math.pi / TICKS_PER_TURN
-QUARTER_TURN_TICKS = TICKS_PER_TURN // 4
 JOINT_MOTOR_NAMES = [f"joint_{index}" for index in range(1, 8)]
 GRIPPER_MOTOR_NAME = "gripper"
 # A trigger whose open and closed positions are closer than this was not squeezed during calibration.
 MIN_TRIGGER_TRAVEL_TICKS = 50
+READ_RETRIES = 2
+# How many servos the baud rate probe pings at each rate before moving on.
+PROBE_MOTORS = 2
 
 
 class GelloReadingError(RuntimeError):
     """A GELLO servo reported a position outside its calibrated range."""
+
+
+def _answering_ids(bus) -> list[int]:
+    """The ids of ``bus``'s servos that answer a ping at its current rate; none if the first few are silent
+    (a wrong rate), so a probe of several rates stays short."""
+    motors = list(bus.motors)
+    if not any(bus.ping(motor) is not None for motor in motors[:PROBE_MOTORS]):
+        return []
+    return [bus.motors[motor].id for motor in motors if bus.ping(motor) is not None]
 
 
 class Gello(Teleoperator):
@@ -62,8 +78,13 @@ class Gello(Teleoperator):
         }
         motors[GRIPPER_MOTOR_NAME] = Motor(config.gripper_id, "xl330-m077", MotorNormMode.RANGE_0_100)
         # No calibration is handed to the bus: it only reads raw ticks, and a bus calibration would make it
-        # write homing offsets into the servos' EEPROM.
-        self.bus = DynamixelMotorsBus(port=config.port, motors=motors, calibration=None)
+        # write homing offsets into the servos' EEPROM. The port opens at --teleop.baudrate, the rate
+        # lerobot-setup-motors also writes into the servos.
+        self.bus = dynamixel_bus(config.port, motors, config.baudrate)
+        if upgrade_legacy_calibration(self.calibration, JOINT_MOTOR_NAMES):
+            logger.warning(f"GELLO: {self.calibration_fpath} was written with the old offset convention "
+                           "(sign · raw − offset); converted to gello_software's sign · (raw − offset).")
+            self._save_calibration()
 
     @property
     def action_features(self) -> dict[str, type]:
@@ -86,10 +107,13 @@ class Gello(Teleoperator):
         try:
             self.bus.connect()
         except (ConnectionError, RuntimeError) as error:
+            self._close_port()
             raise ConnectionError(
-                f"GELLO: no Dynamixel bus answering on port '{self.config.port}' with servos "
-                f"{self.config.joint_ids} (XL330-M288) and {self.config.gripper_id} (XL330-M077). Check the USB "
-                f"cable and the servo power, and find the port with `lerobot-find-port`. Cause: {error}"
+                f"GELLO: no Dynamixel bus answering on port '{self.config.port}' at {self.config.baudrate} baud "
+                f"with servos {self.config.joint_ids} (XL330-M288) and {self.config.gripper_id} (XL330-M077). "
+                f"{self._baudrate_hint()}Check the USB cable and the servo power, find the port with "
+                f"`lerobot-find-port`, and set the servos up with `lerobot-setup-motors --teleop.type=gello "
+                f"--teleop.port={self.config.port}`. Cause: {error}"
             ) from error
         # calibrate=False is how lerobot-calibrate connects before calling calibrate() itself.
         if not self.is_calibrated and calibrate:
@@ -97,9 +121,49 @@ class Gello(Teleoperator):
         self.configure()
         logger.info(f"{self} connected.")
 
+    def _close_port(self) -> None:
+        # LeRobot 0.6 leaves the port open behind a failed handshake (0.7 closes it itself).
+        if self.bus.is_connected:
+            self.bus.disconnect(disable_torque=False)
+
+    def _baudrate_hint(self) -> str:
+        """Names the rate the servos do answer at, when one does (a GELLO set up at another speed)."""
+        probe = dynamixel_bus(self.config.port, self.bus.motors, self.config.baudrate)
+        try:
+            probe.connect(handshake=False)
+            # Not 9,600 (slow, and no GELLO runs there) and not the rate that just failed.
+            for baudrate in [rate for rate in SUPPORTED_BAUDRATES if rate not in (9_600, self.config.baudrate)]:
+                probe.set_baudrate(baudrate)
+                found = _answering_ids(probe)
+                if found:
+                    return f"Servos {found} answer at {baudrate} baud: pass --teleop.baudrate={baudrate}. "
+        except Exception as error:  # only a hint: the port may be absent or busy
+            logger.debug(f"GELLO: baud rate probe failed: {error}")
+        finally:
+            if probe.is_connected:
+                probe.disconnect(disable_torque=False)
+        return ""
+
     def configure(self) -> None:
         # GELLO is moved by hand: every servo must be limp.
         self.bus.disable_torque()
+
+    def setup_motors(self) -> None:
+        """LeRobot's motor setup (``lerobot-setup-motors``): id and baud rate, one servo at a time."""
+        for motor in reversed(self.bus.motors):
+            input(f"Connect the controller board to the '{motor}' servo only and press ENTER.")
+            self._setup_motor(motor)
+            print(f"'{motor}' servo: id {self.bus.motors[motor].id}, {self.config.baudrate} baud.")
+        self._close_port()
+
+    def _setup_motor(self, motor: str) -> None:
+        # The usual rates first (a full scan pings at 9,600 baud too, seconds per servo), then everything.
+        for baudrate in dict.fromkeys((FACTORY_BAUDRATE, self.config.baudrate)):
+            try:
+                return self.bus.setup_motor(motor, initial_baudrate=baudrate)
+            except RuntimeError:  # not at this rate
+                continue
+        self.bus.setup_motor(motor)
 
     def calibrate(self) -> None:
         pose = np.asarray(self.config.calibration_pose)
@@ -109,10 +173,17 @@ class Gello(Teleoperator):
         )
         ticks = self._read_ticks()
         calibration = {
-            name: self._joint_calibration(name, motor_index, ticks[name], pose[motor_index])
-            for motor_index, name in enumerate(JOINT_MOTOR_NAMES)
+            name: self._joint_calibration(name, index, ticks[name], pose[index])
+            for index, name in enumerate(JOINT_MOTOR_NAMES)
         }
-        open_ticks = ticks[GRIPPER_MOTOR_NAME]
+        calibration[GRIPPER_MOTOR_NAME] = self._trigger_calibration(ticks[GRIPPER_MOTOR_NAME])
+        self.calibration = calibration
+        self._save_calibration()
+        offsets = [round(offset, 4) for offset in gello_software_offsets(calibration, JOINT_MOTOR_NAMES)]
+        print(f"GELLO calibration saved to {self.calibration_fpath}\n"
+              f"gello_software's joint_offsets (rad): {offsets}, joint_signs: {self.config.joint_signs}")
+
+    def _trigger_calibration(self, open_ticks: int) -> MotorCalibration:
         input("Squeeze the trigger fully (gripper closed) and press ENTER...")
         closed_ticks = self._read_ticks()[GRIPPER_MOTOR_NAME]
         if abs(closed_ticks - open_ticks) < MIN_TRIGGER_TRAVEL_TICKS:
@@ -120,35 +191,30 @@ class Gello(Teleoperator):
                 f"GELLO calibration: the trigger moved only {abs(closed_ticks - open_ticks)} ticks between "
                 f"released and squeezed (at least {MIN_TRIGGER_TRAVEL_TICKS} expected). Squeeze it fully."
             )
-        calibration[GRIPPER_MOTOR_NAME] = MotorCalibration(
+        return MotorCalibration(
             id=self.config.gripper_id,
             drive_mode=int(closed_ticks < open_ticks),
             homing_offset=0,
             range_min=min(open_ticks, closed_ticks),
             range_max=max(open_ticks, closed_ticks),
         )
-        self.calibration = calibration
-        self._save_calibration()
-        print(f"GELLO calibration saved to {self.calibration_fpath}")
 
     def _joint_calibration(self, name: str, index: int, ticks: int, pose_angle: float) -> MotorCalibration:
         sign = self.config.joint_signs[index]
-        offset_ticks = round((sign * ticks - pose_angle / RAD_PER_TICK) / QUARTER_TURN_TICKS) * QUARTER_TURN_TICKS
-        error = sign * ticks * RAD_PER_TICK - offset_ticks * RAD_PER_TICK - pose_angle
+        if self.config.joint_offsets is None:
+            offset_ticks = quarter_turn_offset(ticks, sign, pose_angle)
+        else:
+            offset_ticks = round(self.config.joint_offsets[index] / RAD_PER_TICK)
+        calibration = joint_calibration(self.config.joint_ids[index], index, sign, offset_ticks)
+        error = joint_angle(ticks, calibration, index) - pose_angle
         if abs(error) > self.config.max_calibration_error_rad:
+            source = "the given --teleop.joint_offsets" if self.config.joint_offsets is not None else "its quarter turn"
             raise RuntimeError(
                 f"GELLO calibration: {name} is {error:+.2f} rad away from the calibration pose angle "
-                f"{pose_angle:.3f} rad (at most {self.config.max_calibration_error_rad} allowed). Hold GELLO "
-                "closer to the pose, or check joint_signs."
+                f"{pose_angle:.3f} rad with {source} (at most {self.config.max_calibration_error_rad} allowed). "
+                "Hold GELLO closer to the pose, or check --teleop.build / --teleop.joint_signs."
             )
-        limit_ticks = [sign * (limit + offset_ticks * RAD_PER_TICK) / RAD_PER_TICK for limit in JOINT_LIMITS[index]]
-        return MotorCalibration(
-            id=self.config.joint_ids[index],
-            drive_mode=int(sign < 0),
-            homing_offset=int(offset_ticks),
-            range_min=int(math.floor(min(limit_ticks))),
-            range_max=int(math.ceil(max(limit_ticks))),
-        )
+        return calibration
 
     def _save_calibration(self, fpath=None) -> None:
         """Writes the calibration atomically, so an interrupted save never leaves half a file."""
@@ -156,7 +222,8 @@ class Gello(Teleoperator):
 
     def _read_ticks(self) -> dict[str, int]:
         try:
-            return self.bus.sync_read("Present_Position", normalize=False)
+            # A status packet lost once (USB latency, a busy host) is asked for again before the session stops.
+            return self.bus.sync_read("Present_Position", normalize=False, num_retry=READ_RETRIES)
         except ConnectionError as error:
             raise ConnectionError(
                 f"GELLO: lost the Dynamixel bus on '{self.config.port}' ({error}). Check the cable; stopping."
@@ -170,24 +237,22 @@ class Gello(Teleoperator):
                 f"`lerobot-calibrate --teleop.type=gello --teleop.port={self.config.port} --teleop.id={self.id}`."
             )
         ticks = self._read_ticks()
-        action = {}
-        for name in JOINT_MOTOR_NAMES:
-            action[f"{name}.pos"] = self._joint_angle(name, ticks[name])
+        action = {f"{name}.pos": self._joint_angle(name, index, ticks[name])
+                  for index, name in enumerate(JOINT_MOTOR_NAMES)}
         action["gripper.pos"] = self._gripper_width(ticks[GRIPPER_MOTOR_NAME])
         return action
 
-    def _joint_angle(self, name: str, ticks: int) -> float:
-        calibration = self.calibration[name]
-        margin = self.config.joint_limit_margin_rad / RAD_PER_TICK
-        if not calibration.range_min - margin <= ticks <= calibration.range_max + margin:
+    def _joint_angle(self, name: str, index: int, ticks: int) -> float:
+        angle = joint_angle(ticks, self.calibration[name], index)
+        margin = self.config.joint_limit_margin_rad
+        low, high = ANY_MODEL_JOINT_LIMITS[index]
+        if not low - margin <= angle <= high + margin:
             raise GelloReadingError(
-                f"GELLO {name} reads {ticks} ticks, outside its calibrated range [{calibration.range_min}, "
-                f"{calibration.range_max}] ± {margin:.0f} ticks (the Franka joint limits ± "
-                f"{self.config.joint_limit_margin_rad} rad). A servo horn may have slipped or the calibration "
-                "is wrong: re-run `lerobot-calibrate --teleop.type=gello`."
+                f"GELLO {name} reads {ticks} ticks = {angle:+.3f} rad, outside its calibrated range "
+                f"[{low:.3f}, {high:.3f}] ± {margin} rad (the Franka joint limits). A servo horn may have slipped "
+                "or the calibration is wrong: re-run `lerobot-calibrate --teleop.type=gello`."
             )
-        sign = -1 if calibration.drive_mode else 1
-        return float(sign * ticks * RAD_PER_TICK - calibration.homing_offset * RAD_PER_TICK)
+        return angle
 
     def _gripper_width(self, ticks: int) -> float:
         calibration = self.calibration[GRIPPER_MOTOR_NAME]

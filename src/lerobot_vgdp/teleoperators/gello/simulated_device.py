@@ -1,26 +1,37 @@
 """A simulated GELLO: eight Dynamixel servos answering on a pseudo-terminal, for tests and dry runs.
 
-LeRobot's ``DynamixelMotorsBus`` (and the Dynamixel SDK under it) talks to this device exactly as it talks
-to a real U2D2 adapter: it opens the pty's path as a serial port and exchanges Dynamixel Protocol 2.0
+LeRobot's Dynamixel bus (the Dynamixel SDK under it on LeRobot 0.6, rustypot on 0.7) talks to this device exactly
+as it talks to a real U2D2 adapter: it opens the pty's path as a serial port and exchanges Dynamixel Protocol 2.0
 packets. Nothing above the serial line is faked, so the teleoperator, the bus, the SDK's packet
 handling, byte stuffing and CRC all run for real. Because a pty path is a file, another process can open
 it too: a test creates the device and passes ``--teleop.port=/dev/pts/N`` to ``lerobot-record``.
+
+Like real XL330s, each servo keeps its id (control table address 7) and baud rate (address 8) in its memory,
+answers only packets for its id sent at its baud rate (the line speed the host set on the pty), and takes new
+values of both by WRITE, as ``lerobot-setup-motors`` sends them. ``connected_slots`` models which servos are
+plugged in (the setup connects one at a time); a servo's slot is its place in the arm, 1 (base) to 8 (trigger).
 
 Run it standalone for a dry run without hardware (prints the port, moves gently around the home pose)::
 
     python -m lerobot_vgdp.teleoperators.gello.simulated_device
 """
 
+import fcntl
+import gc
 import math
 import os
 import pty
 import select
+import struct
+import sys
+import termios
 import threading
 import time
 import tty
 from collections.abc import Callable
 
 import numpy as np
+from dynamixel_sdk import port_handler
 from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 
 from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS
@@ -29,15 +40,32 @@ HEADER = bytes([0xFF, 0xFF, 0xFD, 0x00])
 BROADCAST_ID = 0xFE
 INSTRUCTION_PING, INSTRUCTION_READ, INSTRUCTION_WRITE = 0x01, 0x02, 0x03
 INSTRUCTION_SYNC_READ, INSTRUCTION_SYNC_WRITE, INSTRUCTION_STATUS = 0x82, 0x83, 0x55
-MODEL_NUMBER_ADDRESS, PRESENT_POSITION_ADDRESS = 0, 132
+MODEL_NUMBER_ADDRESS, ID_ADDRESS, BAUD_RATE_ADDRESS, PRESENT_POSITION_ADDRESS = 0, 7, 8, 132
+# The X-series Baud_Rate register value of each rate (the XL330 leaves the factory at 57,600, id 1).
+BAUD_RATE_VALUES = {9_600: 0, 57_600: 1, 115_200: 2, 1_000_000: 3, 2_000_000: 4, 3_000_000: 5, 4_000_000: 6}
+FACTORY_BAUDRATE = 57_600
 FIRMWARE_VERSION = 52
 TICKS_PER_TURN = 4096
 QUARTER_TURN_TICKS = TICKS_PER_TURN // 4
 XL330_M288, XL330_M077 = 1200, 1190
+# A line speed given in numbers rather than as a B<rate> constant (Linux's BOTHER): what rustypot's serial library
+# (LeRobot 0.7) sets, pyserial (the Dynamixel SDK, LeRobot 0.6) sets the constants. Linux's TCGETS2 ioctl reads
+# struct termios2, whose c_ispeed (after 4 flag words, c_line and 19 control characters) holds the number.
+BOTHER = 0o010000
+TCGETS2, TERMIOS2_SIZE, TERMIOS2_ISPEED_OFFSET = 0x802C542A, 44, 36
+# The servos answer from a Python thread, not within a USB adapter's latency. While the device runs, for a host in
+# the same process (the tests): Python switches threads at least this often (s), as the Dynamixel SDK (LeRobot 0.6)
+# busy-waits for an answer holding the GIL; the SDK allows this much latency (ms, its LATENCY_TIMER, 16 for a U2D2)
+# twice per packet, so that a thread the CPU scheduler holds back a while still answers in time; and the objects that
+# exist when the device starts are left out of garbage collections (gc.freeze): a full collection of a process that
+# has torch, MuJoCo and LeRobot loaded stops every thread for ~0.4 s, longer than a host waits for an answer.
+SWITCH_INTERVAL_S = 0.0005
+SDK_LATENCY_ALLOWANCE_MS = 60
 
-# The mechanical build of the simulated GELLO: how many quarter turns each servo horn is rotated from the
-# Franka joint zero, the joint directions, and the trigger's raw travel.
-SIMULATED_QUARTER_TURNS = (2, 2, 2, 3, 2, -3, 2)
+# The mechanical build of the simulated GELLO: by how many quarter turns each servo's zero sits from the
+# Franka joint zero (gello_software's joint_offsets / (π/2)), the joint directions (a standard build), and the
+# trigger's raw travel.
+SIMULATED_QUARTER_TURNS = (2, 2, 2, 3, 2, 3, 2)
 SIMULATED_JOINT_SIGNS = (1, 1, 1, 1, 1, -1, 1)
 SIMULATED_TRIGGER_OPEN_TICKS = 2800
 SIMULATED_TRIGGER_CLOSED_TICKS = 2300
@@ -49,14 +77,15 @@ def ticks_for_pose(
     quarter_turns: tuple[int, ...] = SIMULATED_QUARTER_TURNS,
     signs: tuple[int, ...] = SIMULATED_JOINT_SIGNS,
 ) -> dict[int, int]:
-    """Raw servo ticks (ids 1..8) of a GELLO held at Franka joint angles (rad) with the trigger at a width (m).
+    """Raw servo ticks (slots 1..8) of a GELLO held at Franka joint angles (rad) with the trigger at a width (m).
 
-    Inverts GELLO's mapping ``angle = sign * ticks * 2π/4096 - offset`` with ``offset = quarter_turns * π/2``.
+    Inverts gello_software's mapping ``angle = sign * (raw - offset)``, ``raw = ticks * 2π/4096``, with
+    ``offset = quarter_turns * π/2``.
     """
     ticks = {}
     for index, (angle, turns, sign) in enumerate(zip(joint_angles, quarter_turns, signs, strict=True)):
-        raw_angle = angle + turns * math.pi / 2
-        ticks[index + 1] = int(round(sign * raw_angle * TICKS_PER_TURN / (2 * math.pi)))
+        raw_angle = sign * angle + turns * math.pi / 2
+        ticks[index + 1] = int(round(raw_angle * TICKS_PER_TURN / (2 * math.pi)))
     closed_fraction = 1.0 - gripper_width / GRIPPER_MAX_WIDTH
     travel = SIMULATED_TRIGGER_CLOSED_TICKS - SIMULATED_TRIGGER_OPEN_TICKS
     ticks[8] = int(round(SIMULATED_TRIGGER_OPEN_TICKS + closed_fraction * travel))
@@ -77,31 +106,39 @@ def gentle_motion(elapsed_s: float) -> dict[int, int]:
 
 
 class SimulatedGelloDevice:
-    """Seven XL330-M288 joint servos (ids 1..7) and one XL330-M077 trigger (id 8) on a pty.
+    """Seven XL330-M288 joint servos (slots 1..7) and one XL330-M077 trigger (slot 8) on a pty.
 
     Answers PING, READ, WRITE, SYNC_READ and SYNC_WRITE. ``Present_Position`` comes from ``motion`` (a
     function of the seconds since :meth:`start`) or, when it is ``None``, from :meth:`set_ticks`.
 
     Args:
         motion: Optional ticks-over-time function, e.g. :func:`gentle_motion`.
-        unplugged_ids: Servo ids that stay silent, as if their cable were loose.
+        unplugged_ids: Servos (slots) that stay silent, as if their cable were loose.
+        baudrate: The rate every servo is set to (57,600 as a GELLO is set up by gello_software).
+        factory_new: Servos as they leave the factory: all with id 1 at 57,600 baud (for ``lerobot-setup-motors``).
     """
 
     def __init__(
         self,
         motion: Callable[[float], dict[int, int]] | None = None,
         unplugged_ids: tuple[int, ...] = (),
+        baudrate: int = FACTORY_BAUDRATE,
+        factory_new: bool = False,
     ):
         self.motion = motion
         self.unplugged_ids = set(unplugged_ids)
+        self.connected_slots: set[int] | None = None  # None: all plugged in
         self.models = {**dict.fromkeys(range(1, 8), XL330_M288), 8: XL330_M077}
-        self.memory = {motor_id: bytearray(1024) for motor_id in self.models}
-        for motor_id, model in self.models.items():
-            self._store(motor_id, MODEL_NUMBER_ADDRESS, model, 2)
+        self.memory = {slot: bytearray(1024) for slot in self.models}
+        for slot, model in self.models.items():
+            self._store(slot, MODEL_NUMBER_ADDRESS, model, 2)
+            self.memory[slot][ID_ADDRESS] = 1 if factory_new else slot
+            self.memory[slot][BAUD_RATE_ADDRESS] = BAUD_RATE_VALUES[FACTORY_BAUDRATE if factory_new else baudrate]
         self.set_ticks(home_pose_ticks())
         self._packets = Protocol2PacketHandler()
         self._master, self._slave = pty.openpty()
         tty.setraw(self._slave)
+        self._line_speeds = {getattr(termios, f"B{rate}"): rate for rate in BAUD_RATE_VALUES}
         self._running = False
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._start_time = time.monotonic()
@@ -112,6 +149,10 @@ class SimulatedGelloDevice:
 
     def start(self) -> "SimulatedGelloDevice":
         self._start_time = time.monotonic()
+        self._host_settings = sys.getswitchinterval(), port_handler.LATENCY_TIMER
+        sys.setswitchinterval(min(self._host_settings[0], SWITCH_INTERVAL_S))
+        port_handler.LATENCY_TIMER = max(self._host_settings[1], SDK_LATENCY_ALLOWANCE_MS)
+        gc.freeze()
         self._running = True
         self._thread.start()
         return self
@@ -119,6 +160,9 @@ class SimulatedGelloDevice:
     def stop(self) -> None:
         self._running = False
         self._thread.join(timeout=2)
+        sys.setswitchinterval(self._host_settings[0])
+        port_handler.LATENCY_TIMER = self._host_settings[1]
+        gc.unfreeze()
         os.close(self._master)
         os.close(self._slave)
 
@@ -129,11 +173,38 @@ class SimulatedGelloDevice:
         self.stop()
 
     def set_ticks(self, ticks: dict[int, int]) -> None:
-        for motor_id, value in ticks.items():
-            self._store(motor_id, PRESENT_POSITION_ADDRESS, value, 4)
+        """Present positions by slot (1..8)."""
+        for slot, value in ticks.items():
+            self._store(slot, PRESENT_POSITION_ADDRESS, value, 4)
 
-    def _store(self, motor_id: int, address: int, value: int, length: int) -> None:
-        self.memory[motor_id][address : address + length] = int(value).to_bytes(length, "little", signed=True)
+    def servo_settings(self, slot: int) -> tuple[int, int]:
+        """The (id, baud rate) a servo holds in its memory."""
+        memory = self.memory[slot]
+        rates = {value: rate for rate, value in BAUD_RATE_VALUES.items()}
+        return memory[ID_ADDRESS], rates[memory[BAUD_RATE_ADDRESS]]
+
+    def _store(self, slot: int, address: int, value: int, length: int) -> None:
+        self.memory[slot][address : address + length] = int(value).to_bytes(length, "little", signed=True)
+
+    def _line_baudrate(self) -> int | None:
+        # The host sets the speed on its end of the pty; both ends share the terminal settings.
+        speed = termios.tcgetattr(self._slave)[4]
+        if speed != BOTHER:
+            return self._line_speeds.get(speed)
+        termios2 = fcntl.ioctl(self._slave, TCGETS2, bytes(TERMIOS2_SIZE))
+        rate = struct.unpack_from("<I", termios2, TERMIOS2_ISPEED_OFFSET)[0]
+        return rate if rate in BAUD_RATE_VALUES else None
+
+    def _listening_slots(self, motor_id: int) -> list[int]:
+        """Slots of the plugged-in servos with ``motor_id`` (or all, for broadcast) at the line's speed."""
+        line_rate = self._line_baudrate()
+        return [
+            slot for slot in self.models
+            if (self.connected_slots is None or slot in self.connected_slots)
+            and slot not in self.unplugged_ids
+            and motor_id in (BROADCAST_ID, self.memory[slot][ID_ADDRESS])
+            and line_rate is not None and self.memory[slot][BAUD_RATE_ADDRESS] == BAUD_RATE_VALUES[line_rate]
+        ]
 
     def _serve(self) -> None:
         buffer = bytearray()
@@ -167,38 +238,35 @@ class SimulatedGelloDevice:
         if self.motion is not None:
             self.set_ticks(self.motion(time.monotonic() - self._start_time))
         if instruction == INSTRUCTION_PING:
-            targets = sorted(self.models) if motor_id == BROADCAST_ID else [motor_id]
-            for target in targets:
-                model = self.models.get(target)
-                if model is not None:
-                    self._reply(target, [model & 0xFF, model >> 8, FIRMWARE_VERSION])
+            for slot in self._listening_slots(motor_id):
+                model = self.models[slot]
+                self._reply(slot, [model & 0xFF, model >> 8, FIRMWARE_VERSION])
         elif instruction == INSTRUCTION_READ:
             address, length = params[0] | params[1] << 8, params[2] | params[3] << 8
-            if motor_id in self.memory:
-                self._reply(motor_id, list(self.memory[motor_id][address : address + length]))
+            for slot in self._listening_slots(motor_id):
+                self._reply(slot, list(self.memory[slot][address : address + length]))
         elif instruction == INSTRUCTION_WRITE:
             address = params[0] | params[1] << 8
-            if motor_id in self.memory:
-                self.memory[motor_id][address : address + len(params) - 2] = bytes(params[2:])
-                self._reply(motor_id, [])
+            for slot in self._listening_slots(motor_id):
+                reply_id = self.memory[slot][ID_ADDRESS]  # the status packet still carries the old id
+                self.memory[slot][address : address + len(params) - 2] = bytes(params[2:])
+                self._reply(slot, [], reply_id)
         elif instruction == INSTRUCTION_SYNC_READ:
             address, length = params[0] | params[1] << 8, params[2] | params[3] << 8
             for target in params[4:]:
-                if target in self.memory:
-                    self._reply(target, list(self.memory[target][address : address + length]))
+                for slot in self._listening_slots(target):
+                    self._reply(slot, list(self.memory[slot][address : address + length]))
         elif instruction == INSTRUCTION_SYNC_WRITE:
             self._sync_write(params)
 
     def _sync_write(self, params: list[int]) -> None:
         address, length = params[0] | params[1] << 8, params[2] | params[3] << 8
         for offset in range(4, len(params), length + 1):
-            target = params[offset]
-            if target in self.memory:
-                self.memory[target][address : address + length] = bytes(params[offset + 1 : offset + 1 + length])
+            for slot in self._listening_slots(params[offset]):
+                self.memory[slot][address : address + length] = bytes(params[offset + 1 : offset + 1 + length])
 
-    def _reply(self, motor_id: int, params: list[int]) -> None:
-        if motor_id in self.unplugged_ids:
-            return
+    def _reply(self, slot: int, params: list[int], motor_id: int | None = None) -> None:
+        motor_id = self.memory[slot][ID_ADDRESS] if motor_id is None else motor_id
         length = len(params) + 4  # instruction + error + params + 2 CRC bytes
         packet = [*HEADER, motor_id, length & 0xFF, length >> 8, INSTRUCTION_STATUS, 0, *params, 0, 0]
         packet = self._packets.addStuffing(packet)
