@@ -1,6 +1,6 @@
 """Stock lerobot-teleoperate / -record / -replay / -train / -rollout on the Franka MuJoCo backend + a simulated GELLO.
 
-The GELLO is a Dynamixel chain simulated on a pty created by this test process (PresetStudy 2.0 packets on a
+The GELLO is a Dynamixel chain simulated on a pty created by this test process (Protocol 2.0 packets on a
 serial line); the subprocess opens it by path with ``--teleop.port=/dev/pts/N``, through LeRobot's own bus.
 No ``--*.discover_packages_path`` flag anywhere: LeRobot imports ``lerobot_policy_vgdp`` by itself, which
 registers ``franka``, ``gello`` and the ``*_rgbd`` cameras. What reached the arm is read back from the
@@ -218,6 +218,66 @@ def test_recording_interrupted_by_a_vanished_gello_keeps_the_saved_episode(gello
     dataset = LeRobotDataset("local/franka_gello", root=root, video_backend="pyav")
     assert dataset.num_episodes == 1 and len(dataset) == FPS
     assert dataset[len(dataset) - 1]["observation.images.front_depth"].shape == (1, 96, 128)
+
+
+def test_lerobot_setup_motors_sets_up_a_factory_new_gello():
+    # docs/real_robot.md's command, on eight factory-new XL330s (all id 1 at 57,600 baud), plugged in one by one.
+    with SimulatedGelloDevice(factory_new=True) as device:
+        process = subprocess.Popen(
+            [str(BIN / "lerobot-setup-motors"), "--teleop.type=gello", f"--teleop.port={device.port}"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        )
+        names = ["gripper", *[f"joint_{i}" for i in range(7, 0, -1)]]
+        slots = [8, 7, 6, 5, 4, 3, 2, 1]
+
+        def plug_in(slot):
+            return lambda: setattr(device, "connected_slots", {slot})
+
+        try:
+            prompts = [(f"'{name}' servo only", plug_in(slot)) for name, slot in zip(names, slots, strict=True)]
+            _answer_prompts(process, prompts)
+            assert process.wait(timeout=120) == 0
+        finally:
+            process.kill()
+        assert [device.servo_settings(slot) for slot in range(1, 9)] == [(slot, 57_600) for slot in range(1, 9)]
+
+
+@pytest.fixture
+def simulated_franka() -> str:
+    """The dry run's simulated Franka, started as docs/real_robot.md starts it; yields its address.
+
+    A process of its own: its 1 kHz server loop would starve this process's simulated GELLO of the GIL.
+    """
+    pytest.importorskip("franky")
+    pytest.importorskip("franky_sim")
+    process = subprocess.Popen([sys.executable, "-m", "lerobot_vgdp.robots.franka.simulated_franka"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = process.stdout.readline()
+        assert line.startswith("Simulated Franka on "), f"unexpected output: {line!r}"
+        yield line.split()[3]
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
+
+
+def test_record_on_the_simulated_franka_through_franky(gello_setup, simulated_franka, tmp_path):
+    # docs/real_robot.md's dry run of the real path: franky and libfranka against the simulated Franka.
+    device, calibration_dir = gello_setup
+    root, log_path = tmp_path / "franky_record", tmp_path / "franky_commands.jsonl"
+    _run(["lerobot-record", "--robot.type=franka", "--robot.backend=franky",
+          f"--robot.robot_ip={simulated_franka}", "--robot.model=fr3", "--robot.realtime=false",
+          f"--robot.command_log_path={log_path}", "--teleop.type=gello",
+          f"--teleop.port={device.port}", "--teleop.id=sim", f"--teleop.calibration_dir={calibration_dir}",
+          *_record_args(root, num_episodes=1, episode_time_s=3)])
+    records = read_command_log(log_path)
+    assert len(records) >= 2 * FPS
+    measured = np.array([record["measured"] for record in records])
+    assert np.ptp(measured[:, 0]) > 0.02, "the simulated Franka did not follow GELLO"
+    from lerobot.datasets import LeRobotDataset
+
+    dataset = LeRobotDataset("local/franka_gello", root=root, video_backend="pyav")
+    assert dataset.num_episodes == 1 and len(dataset) >= 2 * FPS
 
 
 def test_plugin_import_loads_no_simulator_or_hardware_sdk():
