@@ -13,7 +13,6 @@ import multiprocessing
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -94,7 +93,7 @@ def test_two_cpu_ranks_train_one_checkpoint_a_single_process_run_loads(tmp_path,
                   f"--steps={STEPS}", f"--save_freq={STEPS}", f"--output_dir={tmp_path / 'ddp'}"], env)
 
     # Both ranks trained, each on its own half of the epoch.
-    assert f"Effective batch size: {BATCH} x 2 = {2 * BATCH}" in output
+    assert f"Effective batch size: {BATCH} x 2 " in output  # 0.6: "... x 2 = 4", 0.7: "... x 2 dp workers ..."
     ranks = [json.loads((observed / f"rank{rank}.json").read_text()) for rank in (0, 1)]
     for rank in ranks:
         assert rank["world_size"] == 2 and rank["ema_updates"] == STEPS and rank["forwards"] == STEPS
@@ -149,7 +148,7 @@ def test_two_cpu_ranks_train_one_checkpoint_a_single_process_run_loads(tmp_path,
     for name, cloud in fresh.items():
         np.testing.assert_array_equal(shared[name], cloud, err_msg=name)
     written = [set(rank["cache_puts"]) for rank in ranks]
-    assert written[0] | written[1] == {Path(name).stem for name in fresh}, written
+    assert written[0] | written[1] == {Path(name).name.split(".")[0] for name in fresh}, written  # <frame>.<cloud>.npy
 
 
 PARAMETERS = {"test": "concurrent writers"}
@@ -222,15 +221,18 @@ def _observe_this_rank(folder: Path) -> None:
         seen["cache_puts"].append(key)
         put(self, key, cloud)
 
-    def end_training_then_let_gloo_drain(self):
+    def end_training_then_exit(self):
         # torch 2.11 on CPU: a rank can deadlock at exit when DDP's reducer frees the gloo process group while
         # gloo's worker thread still waits for the GIL to free the last barrier (seen here with gdb in one of
-        # two runs). Sleeping releases the GIL so that the worker finishes first; see docs/training.md.
+        # two runs; docs/training.md). end_training is the last call of LeRobot's train(), the checkpoint and
+        # this rank's record are complete: exiting here never reaches that teardown.
         end_training(self)
-        time.sleep(1.0)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
     VGDPPolicy.forward, VGDPPolicy.update, PointCloudCache.put = observed_forward, observed_update, observed_put
-    Accelerator.end_training = end_training_then_let_gloo_drain
+    Accelerator.end_training = end_training_then_exit
 
 
 if __name__ == "__main__":  # one rank of the two-rank run: `lerobot-train` with the observer
