@@ -58,10 +58,15 @@ def _import_franky_sim():
 
 
 def _server_classes():
-    """The robot and gripper server classes with the real controller's error behaviour (module docstring)."""
+    """The simulation server whose robot and gripper servers behave as the real controller does on errors (module
+    docstring)."""
     sim = _import_franky_sim()
+    return _simulation_server_class(sim, _robot_commands(sim.protocol), _gripper_server_class(sim))
+
+
+def _gripper_server_class(sim):
+    """The gripper server: libfranka's grasp field order, a hand an object blocks, stop answering the command."""
     protocol, gripper_protocol = sim.protocol, sim.gripper_protocol
-    move_status, robot_command = protocol.MoveStatus, protocol.RobotCommand
     gripper_command = gripper_protocol.GripperCommand
     settle_steps = getattr(sim.gripper_server, "_SETTLE_STEPS", 100)  # ticks of a still hand before it answers
 
@@ -109,6 +114,13 @@ def _server_classes():
                                                    command_type_struct="H", status_type_struct="H")
             super().stop(command_id, tcp_socket)
 
+    return GripperServer
+
+
+def _robot_commands(protocol) -> dict:
+    """Robot commands as the real controller answers them: no motion in reflex, recovery clears the reflex."""
+    move_status, robot_command = protocol.MoveStatus, protocol.RobotCommand
+
     class RejectingMove(protocol.MoveCommand):
         def handle(self, server):
             if server.reflex_errors:
@@ -130,6 +142,15 @@ def _server_classes():
             server.collision_thresholds = (self.upper_torque_thresholds_nominal, self.upper_force_thresholds_nominal)
             super().handle(server)
 
+    return {robot_command.kMove: RejectingMove, robot_command.kAutomaticErrorRecovery: ClearingRecovery,
+            robot_command.kSetCollisionBehavior: RecordedCollisionBehavior}
+
+
+def _simulation_server_class(sim, commands: dict, gripper_server_class):
+    """The simulation server with robot servers that raise reflexes and use ``commands`` and the gripper server."""
+    protocol = sim.protocol
+    move_status, robot_command = protocol.MoveStatus, protocol.RobotCommand
+
     class RobotServer(sim.robot_server.FrankaRobotServer):
         def __init__(self, robot, hostname_candidates):
             self.reflex_errors: tuple[str, ...] = ()
@@ -138,13 +159,10 @@ def _server_classes():
             self.collision_thresholds: tuple[list[float], list[float]] | None = None
             self.refuse_recovery = False
             super().__init__(robot, hostname_candidates)
-            commands = self._FrankaServer__command_class_map
-            commands[robot_command.kMove] = RejectingMove
-            commands[robot_command.kAutomaticErrorRecovery] = ClearingRecovery
-            commands[robot_command.kSetCollisionBehavior] = RecordedCollisionBehavior
+            self._FrankaServer__command_class_map.update(commands)
 
         def _bind_children(self, hostname):
-            gripper = GripperServer(self.robot, hostname)
+            gripper = gripper_server_class(self.robot, hostname)
             gripper.init()
             self._FrankaRobotServer__gripper_server = gripper
 
