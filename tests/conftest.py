@@ -25,3 +25,35 @@ def _isolated_caches(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("VGDP_CACHE_DIR", str(root / "vgdp_cache"))
     monkeypatch.setenv("VGDP_FRAME_CACHE_DIR", str(root / "vgdp_frame_cache"))
     monkeypatch.setenv("HF_LEROBOT_CALIBRATION", str(root / "calibration"))
+
+
+@pytest.fixture
+def sim():
+    """franky-sim's simulated Franka on 127.0.0.1 (tests of the franky backend); skipped without the test extra."""
+    pytest.importorskip("franky", reason="the franky backend's tests need franky-control (test extra)")
+    pytest.importorskip("franky_sim", reason="the simulated Franka needs franky-sim (test extra)")
+    from lerobot_vgdp.robots.franka.simulated_franka import SimulatedFranka
+
+    with SimulatedFranka() as simulated:
+        yield simulated
+
+
+@pytest.fixture
+def connect(sim):
+    """Makes and connects Franka robots on the simulated arm; disconnects them before the arm goes away."""
+    from lerobot_vgdp.robots.franka import FrankaConfig
+    from lerobot_vgdp.robots.franka.franka import Franka
+
+    robots = []
+
+    def make(**overrides) -> Franka:
+        config = FrankaConfig(**{"backend": "franky", "robot_ip": sim.hostname, "model": "fr3", "realtime": False,
+                                 "cameras": {}, **overrides})
+        robots.append(Franka(config))
+        robots[-1].connect()
+        return robots[-1]
+
+    yield make
+    for robot in robots:
+        if robot.is_connected:
+            robot.disconnect()

@@ -87,33 +87,6 @@ def franky(monkeypatch):
     return module
 
 
-@pytest.fixture
-def sim():
-    # Skipped here, not for the module: tests/test_rgbd_camera_realsense.py imports the fake above.
-    pytest.importorskip("franky", reason="the franky backend's tests need franky-control (test extra)")
-    pytest.importorskip("franky_sim", reason="the simulated Franka needs franky-sim (test extra)")
-    with SimulatedFranka() as simulated:
-        yield simulated
-
-
-@pytest.fixture
-def connect(sim):
-    """Makes and connects Franka robots on the simulated arm; disconnects them before the arm goes away."""
-    robots = []
-
-    def make(**overrides) -> Franka:
-        config = FrankaConfig(**{"backend": "franky", "robot_ip": sim.hostname, "model": "fr3", "realtime": False,
-                                 "cameras": {}, **overrides})
-        robots.append(Franka(config))
-        robots[-1].connect()
-        return robots[-1]
-
-    yield make
-    for robot in robots:
-        if robot.is_connected:
-            robot.disconnect()
-
-
 def _action(vector) -> dict[str, float]:
     return dict(zip(MOTOR_NAMES, map(float, vector), strict=True))
 

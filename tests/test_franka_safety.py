@@ -121,34 +121,6 @@ def test_the_table_plane_guards_the_whole_arm():
     assert violation == pytest.approx(0.65 - points["elbow"][2]) and where.startswith("elbow z=")
 
 
-@pytest.fixture
-def sim():
-    pytest.importorskip("franky")
-    pytest.importorskip("franky_sim")
-    from lerobot_vgdp.robots.franka.simulated_franka import SimulatedFranka
-
-    with SimulatedFranka() as simulated:
-        yield simulated
-
-
-@pytest.fixture
-def connect(sim):
-    """Makes and connects Franka robots on the simulated arm; disconnects them before the arm goes away."""
-    robots = []
-
-    def make(**overrides) -> Franka:
-        config = FrankaConfig(**{"backend": "franky", "robot_ip": sim.hostname, "model": "fr3", "realtime": False,
-                                 "cameras": {}, **overrides})
-        robots.append(Franka(config))
-        robots[-1].connect()
-        return robots[-1]
-
-    yield make
-    for robot in robots:
-        if robot.is_connected:
-            robot.disconnect()
-
-
 def test_the_first_action_must_start_near_the_arm(sim, connect):
     robot = connect()
     robot.get_observation()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, MOTOR_NAMES
-from lerobot_vgdp.robots.franka import FrankaConfig, FrankaMotionError, GripperError
+from lerobot_vgdp.robots.franka import FrankaMotionError, GripperError
 from lerobot_vgdp.robots.franka.franka import Franka
 
 pytest.importorskip("franky", reason="the franky backend's tests need franky-control (test extra)")
@@ -28,30 +28,6 @@ pytestmark = pytest.mark.timeout(90, method="thread")  # "signal" cannot interru
 FPS = 30
 PERIOD_S = 1 / FPS
 OBJECT_WIDTH = 0.03
-
-
-@pytest.fixture
-def sim():
-    with SimulatedFranka() as simulated:
-        yield simulated
-
-
-@pytest.fixture
-def connect(sim):
-    """Makes and connects Franka robots on the simulated arm; disconnects them before the arm goes away."""
-    robots = []
-
-    def make(**overrides) -> Franka:
-        config = FrankaConfig(**{"backend": "franky", "robot_ip": sim.hostname, "model": "fr3", "realtime": False,
-                                 "cameras": {}, **overrides})
-        robots.append(Franka(config))
-        robots[-1].connect()
-        return robots[-1]
-
-    yield make
-    for robot in robots:
-        if robot.is_connected:
-            robot.disconnect()
 
 
 def _step(robot: Franka, joints: np.ndarray, width: float) -> float:
