@@ -62,3 +62,36 @@ SHARED_JOINT_LIMITS = np.stack([_LOWS.max(axis=0), _HIGHS.min(axis=0)], axis=1)
 HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 # Each finger slides 0..0.04 m, the opening width is the sum of both.
 GRIPPER_MAX_WIDTH = 0.08
+
+# Franka's published Denavit-Hartenberg parameters (Craig's convention), shared by Panda and FR3: (a_{i-1}, d_i,
+# alpha_{i-1}) of joints 1..7 (m, m, rad); the flange sits 0.107 m along joint 7's z axis.
+FRANKA_DH = (
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -np.pi / 2),
+    (0.0, 0.316, np.pi / 2),
+    (0.0825, 0.0, np.pi / 2),
+    (-0.0825, 0.384, -np.pi / 2),
+    (0.0, 0.0, np.pi / 2),
+    (0.088, 0.0, np.pi / 2),
+)
+FLANGE_OFFSET_M = 0.107
+
+
+def craig_transform(a: float, d: float, alpha: float, theta: float) -> np.ndarray:
+    """The 4x4 transform of one Denavit-Hartenberg link in Craig's convention."""
+    ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
+    return np.array([
+        [ct, -st, 0.0, a],
+        [st * ca, ct * ca, -sa, -d * sa],
+        [st * sa, ct * sa, ca, d * ca],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
+
+
+def joint_frames(joints: np.ndarray) -> list[np.ndarray]:
+    """Base-frame 4x4 poses of joints 1..7 at the 7 joint angles ``joints`` (rad), then the flange's."""
+    pose, frames = np.eye(4), []
+    for (a, d, alpha), theta in zip(FRANKA_DH, np.asarray(joints, dtype=np.float64), strict=True):
+        pose = pose @ craig_transform(a, d, alpha, theta)
+        frames.append(pose)
+    return [*frames, pose @ craig_transform(0.0, FLANGE_OFFSET_M, 0.0, 0.0)]

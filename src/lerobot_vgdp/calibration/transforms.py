@@ -10,27 +10,7 @@ import math
 
 import numpy as np
 
-# (a, d, alpha) of joints 1..7 (m, m, rad), then the flange 0.107 m along the last z axis.
-FRANKA_DH = (
-    (0.0, 0.333, 0.0),
-    (0.0, 0.0, -math.pi / 2),
-    (0.0, 0.316, math.pi / 2),
-    (0.0825, 0.0, math.pi / 2),
-    (-0.0825, 0.384, -math.pi / 2),
-    (0.0, 0.0, math.pi / 2),
-    (0.088, 0.0, math.pi / 2),
-)
-FLANGE_OFFSET_M = 0.107
-
-
-def _craig_dh(a: float, d: float, alpha: float, theta: float) -> np.ndarray:
-    ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
-    return np.array([
-        [ct, -st, 0.0, a],
-        [st * ca, ct * ca, -sa, -d * sa],
-        [st * sa, ct * sa, ca, d * ca],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+from lerobot_vgdp.franka_conventions import joint_frames
 
 
 def franka_flange_pose(joints: np.ndarray) -> np.ndarray:
@@ -42,10 +22,7 @@ def franka_flange_pose(joints: np.ndarray) -> np.ndarray:
     joints = np.asarray(joints, dtype=np.float64)
     if joints.shape != (7,):
         raise ValueError(f"Expected 7 joint angles, got shape {joints.shape}.")
-    transform = np.eye(4)
-    for (a, d, alpha), theta in zip(FRANKA_DH, joints, strict=True):
-        transform = transform @ _craig_dh(a, d, alpha, float(theta))
-    return transform @ _craig_dh(0.0, FLANGE_OFFSET_M, 0.0, 0.0)
+    return joint_frames(joints)[-1]
 
 
 def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:

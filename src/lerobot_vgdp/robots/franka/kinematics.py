@@ -9,17 +9,8 @@ hand turned by -45 degrees.
 
 import numpy as np
 
-# (a_{i-1}, d_i, alpha_{i-1}) for joints 1..7 (m, m, rad), then the fixed flange frame.
-DH_PARAMETERS = (
-    (0.0, 0.333, 0.0),
-    (0.0, 0.0, -np.pi / 2),
-    (0.0, 0.316, np.pi / 2),
-    (0.0825, 0.0, np.pi / 2),
-    (-0.0825, 0.384, -np.pi / 2),
-    (0.0, 0.0, np.pi / 2),
-    (0.088, 0.0, np.pi / 2),
-)
-FLANGE_DISTANCE_M = 0.107
+from lerobot_vgdp.franka_conventions import craig_transform, joint_frames
+
 HAND_TCP_DISTANCE_M = 0.1034
 # The hand is mounted turned -45 degrees about the flange's z axis.
 HAND_ROTATION_RAD = -np.pi / 4
@@ -27,26 +18,8 @@ HAND_ROTATION_RAD = -np.pi / 4
 CHECKED_POINT_NAMES = ("elbow", "wrist", "flange", "tcp")
 
 
-def _craig_transform(a: float, d: float, alpha: float, theta: float) -> np.ndarray:
-    ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
-    return np.array(
-        [
-            [ct, -st, 0.0, a],
-            [st * ca, ct * ca, -sa, -d * sa],
-            [st * sa, ct * sa, ca, d * ca],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
-
-
-def _translation_along_z(distance: float) -> np.ndarray:
-    transform = np.eye(4)
-    transform[2, 3] = distance
-    return transform
-
-
 def _hand_transform() -> np.ndarray:
-    return _craig_transform(0.0, HAND_TCP_DISTANCE_M, 0.0, HAND_ROTATION_RAD)
+    return craig_transform(0.0, HAND_TCP_DISTANCE_M, 0.0, HAND_ROTATION_RAD)
 
 
 def tcp_pose(joints: np.ndarray) -> np.ndarray:
@@ -60,10 +33,5 @@ def checked_points(joints: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _chain(joints: np.ndarray) -> dict[str, np.ndarray]:
-    pose, frames = np.eye(4), []
-    for (a, d, alpha), theta in zip(DH_PARAMETERS, np.asarray(joints, dtype=np.float64)[:7], strict=True):
-        pose = pose @ _craig_transform(a, d, alpha, theta)
-        frames.append(pose)
-    flange = pose @ _translation_along_z(FLANGE_DISTANCE_M)
-    return {"elbow": frames[3], "wrist": frames[6], "flange": flange,
-            "tcp": flange @ _hand_transform()}
+    frames = joint_frames(np.asarray(joints, dtype=np.float64)[:7])
+    return {"elbow": frames[3], "wrist": frames[6], "flange": frames[7], "tcp": frames[7] @ _hand_transform()}
