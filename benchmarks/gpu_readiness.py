@@ -12,7 +12,6 @@
 
 import argparse
 import os
-import re
 import statistics
 import subprocess
 import sys
@@ -24,8 +23,8 @@ import torch
 
 from lerobot_vgdp.configs import training_configs
 from lerobot_vgdp.lerobot_compat import no_experiment_tracker
+from lerobot_vgdp.study.training_log import step_timings
 
-LOG_LINE = re.compile(r"step:(\S+) .*?updt_s:(\S+) data_s:(\S+)")
 # (paper-size run, --tiny run on a CPU)
 SIZES = {
     "paper": {"image_size": 256, "num_points": 4096, "batch_size": 64, "unet": "paper", "rounds": 5, "episodes": 4,
@@ -75,9 +74,11 @@ def training_throughput(device: str, size: dict, work: Path, tiny: bool) -> None
         result = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"})
         if result.returncode != 0:
             raise RuntimeError(f"lerobot-train with {workers} workers failed:\n{result.stderr[-3000:]}")
-        rows = [(float(m[2]), float(m[3])) for m in LOG_LINE.finditer(result.stdout + result.stderr)]
-        kept = rows[len(rows) // 4:] or rows  # the first steps start workers and warm caches
-        update, loading = (statistics.median(values) for values in zip(*kept, strict=True))
+        rows = step_timings(result.stdout + result.stderr)
+        if not rows:
+            raise RuntimeError(f"lerobot-train with {workers} workers logged no step:\n{result.stderr[-3000:]}")
+        kept = rows[len(rows) // 4:]  # the first steps start workers and warm caches
+        update, loading = (statistics.median(row[key] for row in kept) for key in ("updt_s", "data_s"))
         print(f"| {workers} | {size['batch_size'] / (update + loading):.1f} | {loading:.3f} | {update:.3f} |",
               flush=True)
 

@@ -16,7 +16,6 @@ seed, same samples) and their largest difference.
 import argparse
 import json
 import os
-import re
 import statistics
 import subprocess
 import sys
@@ -26,12 +25,11 @@ from pathlib import Path
 from lerobot_vgdp.lerobot_compat import lerobot_version, no_experiment_tracker
 from lerobot_vgdp.study.preset import load_preset
 from lerobot_vgdp.study.provenance import hardware, project_commit
+from lerobot_vgdp.study.training_log import step_timings
 
 REPO = Path(__file__).resolve().parents[1]
 # The last commit before the training speed-up (frame cache, fused Adam, skipped dropped branches).
 DEFAULT_BASELINE = "9d7fc36"
-LOG_LINE = re.compile(r"\bstep:(\d+) .*\bupdt_s:")
-LOG_VALUE = re.compile(r"\b(loss|updt_s|data_s|prep_s):([-+.\deE]+)")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -93,18 +91,11 @@ def run_training(command: list[str], output: Path, threads: int, source: Path, c
     result = subprocess.run(command, env=env, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"{' '.join(command)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
-    rows = [step_values(line) for line in (result.stdout + result.stderr).splitlines() if LOG_LINE.search(line)]
+    rows = step_timings(result.stdout + result.stderr)
     if not rows:
         raise RuntimeError(f"no step lines in the log of {' '.join(command)}")
     subprocess.run(["rm", "-rf", str(output)], check=True)
     return rows
-
-
-def step_values(line: str) -> dict[str, float]:
-    """A logged step's values; LeRobot 0.7 logs the preprocessor's time apart (``prep_s``), 0.6 inside ``data_s``."""
-    values = {key: float(value) for key, value in LOG_VALUE.findall(line)}
-    return {"step": int(LOG_LINE.search(line)[1]), "loss": values["loss"], "updt_s": values["updt_s"],
-            "data_s": values["data_s"] + values.get("prep_s", 0.0)}
 
 
 def summary(rows: list[dict], skip: int) -> dict[str, float]:

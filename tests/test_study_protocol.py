@@ -14,7 +14,13 @@ import pytest
 
 from lerobot_vgdp.configs import PRESET_DIR
 from lerobot_vgdp.study.preset import PresetError, load_preset
-from lerobot_vgdp.study.training_log import START_MARKER, TrainingLogError, loss_curve, training_attempts
+from lerobot_vgdp.study.training_log import (
+    START_MARKER,
+    TrainingLogError,
+    loss_curve,
+    step_timings,
+    training_attempts,
+)
 
 SMOKE_RESULTS = ["train.json", "iid/eval_info.json", "ood/eval_info.json", "reliance.json"]
 
@@ -102,6 +108,21 @@ def test_loss_curve_reconstructs_rounded_steps_and_drops_steps_redone_after_a_re
     log.write_text(f"{START_MARKER} 0\n" + line.format(shown="750", loss=1.0) + "\n")
     with pytest.raises(TrainingLogError, match="expected the line of step 500 .* prints step:750"):
         loss_curve(log, log_freq=500)
+
+
+def test_step_timings_read_the_same_data_time_from_lerobot_06_and_07_lines():
+    # verbatim lines of LeRobot 0.6.1 and 0.7.1 (0.7 prints data_s, prep_s, updt_s in that order)
+    output = "\n".join([
+        "INFO 2026-12-17 22:58:57 ot_train.py:641 step:700 smpl:22K ep:975 epch:24.37 loss:0.069 grdn:1.326 "
+        "lr:1.9e-04 updt_s:0.491 data_s:0.094 smp/s:55 rgb_dropped:0.000 geometry_dropped:0.000",
+        "Training:  47%|████▋     | 701/1500 [06:58<09:49,  1.36step/s]",
+        "INFO 2026-12-17 20:45:05 ot_train.py:887 step:1K smpl:800 ep:23 epch:0.57 loss:1.066 grdn:2.480 "
+        "lr:3.9e-05 data_s:0.638 prep_s:0.139 updt_s:3.926 step_s:4.712 smp/s:7 rgb_dropped:0.000",
+    ])
+    rows = step_timings(output)
+    assert [row["step"] for row in rows] == [700, 1000]
+    assert rows[0] == {"step": 700, "loss": 0.069, "updt_s": 0.491, "data_s": 0.094}
+    assert rows[1]["updt_s"] == 3.926 and abs(rows[1]["data_s"] - (0.638 + 0.139)) < 1e-12
 
 
 def test_training_attempts_take_wall_time_from_the_log_even_for_a_killed_attempt(tmp_path):
