@@ -56,11 +56,12 @@ TCGETS2, TERMIOS2_SIZE, TERMIOS2_ISPEED_OFFSET = 0x802C542A, 44, 36
 # The servos answer from a Python thread, not within a USB adapter's latency. While the device runs, for a host in
 # the same process (the tests): Python switches threads at least this often (s), as the Dynamixel SDK (LeRobot 0.6)
 # busy-waits for an answer holding the GIL; the SDK allows this much latency (ms, its LATENCY_TIMER, 16 for a U2D2)
-# twice per packet, so that a thread the CPU scheduler holds back a while still answers in time; and the objects that
+# twice per packet, so that a thread the CPU scheduler holds back a while (other tests and trainings on the same two
+# cores) still answers in time; start() returns once the thread is serving; and the objects that
 # exist when the device starts are left out of garbage collections (gc.freeze): a full collection of a process that
 # has torch, MuJoCo and LeRobot loaded stops every thread for ~0.4 s, longer than a host waits for an answer.
 SWITCH_INTERVAL_S = 0.0005
-SDK_LATENCY_ALLOWANCE_MS = 60
+SDK_LATENCY_ALLOWANCE_MS = 150
 
 # The mechanical build of the simulated GELLO: by how many quarter turns each servo's zero sits from the
 # Franka joint zero (gello_software's joint_offsets / (π/2)), the joint directions (a standard build), and the
@@ -140,6 +141,7 @@ class SimulatedGelloDevice:
         tty.setraw(self._slave)
         self._line_speeds = {getattr(termios, f"B{rate}"): rate for rate in BAUD_RATE_VALUES}
         self._running = False
+        self._serving = threading.Event()
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._start_time = time.monotonic()
 
@@ -155,6 +157,8 @@ class SimulatedGelloDevice:
         gc.freeze()
         self._running = True
         self._thread.start()
+        if not self._serving.wait(timeout=10):
+            raise RuntimeError("the simulated GELLO's serving thread did not start within 10 s")
         return self
 
     def stop(self) -> None:
@@ -208,6 +212,7 @@ class SimulatedGelloDevice:
 
     def _serve(self) -> None:
         buffer = bytearray()
+        self._serving.set()
         while self._running:
             # A short poll so stop() is noticed; os.read would block otherwise.
             readable, _, _ = select.select([self._master], [], [], 0.05)
