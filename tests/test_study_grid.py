@@ -6,7 +6,7 @@ from test_study_protocol import write_study
 
 from lerobot_vgdp.study.preset import PresetError, Run, load_preset
 from lerobot_vgdp.study.preset_study import PresetStudy
-from lerobot_vgdp.study.training_log import kept_wall_time
+from lerobot_vgdp.study.training_log import checkpoint_commits, kept_wall_time
 
 
 def make_protocol(tmp_path, **changes) -> PresetStudy:
@@ -99,3 +99,13 @@ def test_wall_time_keeps_only_the_steps_that_made_the_checkpoint():
     ]
     kept, discarded = kept_wall_time(attempts)
     assert kept == pytest.approx(250.0 + 500.0) and discarded == pytest.approx(50.0 + 150.0)
+
+
+def test_the_checkpoints_commits_leave_out_an_attempt_a_restart_threw_away():
+    attempts = [
+        {"start_step": 0, "last_step": 50, "wall_s": 188.0, "commit": "old"},  # started over from scratch
+        {"start_step": 0, "last_step": 725, "wall_s": 451.0, "commit": "new"},  # resumed from its step 500
+        {"start_step": 500, "last_step": 1500, "wall_s": 423.0, "commit": None},
+    ]
+    assert checkpoint_commits(attempts) == ["new", "not recorded"]
+    assert checkpoint_commits(attempts[:1]) == ["old"]  # a lone attempt counts even before its first logged step

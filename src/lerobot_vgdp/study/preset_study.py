@@ -50,7 +50,13 @@ from lerobot_vgdp.study.layout import (
 from lerobot_vgdp.study.preset import Run, StudyPreset
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, run_logged
 from lerobot_vgdp.study.provenance import hardware, measurement_record, project_commit
-from lerobot_vgdp.study.training_log import kept_wall_time, loss_curve, start_marker, training_attempts
+from lerobot_vgdp.study.training_log import (
+    checkpoint_commits,
+    kept_wall_time,
+    loss_curve,
+    start_marker,
+    training_attempts,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -247,7 +253,7 @@ class PresetStudy:
             "command": record["command"],
             "loss_curve": loss_curve(log, self.preset.train.log_freq),
             "hardware": hardware(threads=None),  # threads and commit of each attempt are in "attempts"
-            "commit": sorted({a["commit"] or "not recorded" for a in attempts}),
+            "commit": checkpoint_commits(attempts),
             "train_config": json.loads(train_config.read_text()),
         }
         self.result_dir(run).mkdir(parents=True, exist_ok=True)

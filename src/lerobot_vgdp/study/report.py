@@ -42,6 +42,7 @@ from lerobot_vgdp.study.layout import (
     parse_run_dir,
 )
 from lerobot_vgdp.study.report_markdown import report_markdown
+from lerobot_vgdp.study.training_log import checkpoint_commits
 
 RELIANCE_KEYS = ("rgb", "geometry", "vision", "state", "noise")
 
@@ -166,7 +167,7 @@ def _run_summary(record: RunRecord) -> dict:
         "epochs": _epochs(steps, train.get("batch_size"), train.get("dataset")),
         "final_loss": statistics.fmean(tail) if tail else None,
         "hardware": train.get("hardware"), "dataset": train.get("dataset"),
-        "commits": _as_list(train.get("commit")),
+        "commits": _training_commits(train),
         "eval_commits": list(record.eval_commits),
         "threads": sorted({a["threads"] for a in train.get("attempts", []) if a.get("threads")}),
     }
@@ -198,7 +199,13 @@ def _epochs(steps: int | None, batch_size: int | None, dataset: dict | None) -> 
     return steps * batch_size / frames if steps and batch_size and frames else None
 
 
-def _as_list(value: str | list[str] | None) -> list[str]:
+def _training_commits(train: dict) -> list[str]:
+    """The commits behind the checkpoint: from the attempts where they carry their steps (a result written before
+    ``checkpoint_commits`` listed also the attempts a restart threw away), else the recorded ``commit``."""
+    attempts = train.get("attempts") or []
+    if attempts and all("last_step" in attempt for attempt in attempts):
+        return checkpoint_commits(attempts)
+    value = train.get("commit")
     return [] if value is None else [value] if isinstance(value, str) else list(value)
 
 

@@ -97,19 +97,36 @@ def training_attempts(log_path: str | Path, log_freq: int | None = None) -> list
     return result
 
 
-def kept_wall_time(attempts: list[dict]) -> tuple[float, float]:
-    """(kept, discarded) wall seconds of :func:`training_attempts` (with ``last_step``): the part of an attempt
-    past the step the next one resumed from was redone, and an attempt the next one started over from scratch
-    was thrown away; each attempt's wall time is split in proportion to its steps."""
-    kept = discarded = 0.0
+def kept_steps(attempts: list[dict]) -> list[int]:
+    """Per attempt of :func:`training_attempts` (with ``last_step``), how many of its steps the final checkpoint
+    holds: the part past the step the next attempt resumed from was redone, and an attempt the next one started
+    over from scratch holds none."""
+    kept = []
     for index, attempt in enumerate(attempts):
-        done = attempt["last_step"] - attempt["start_step"]
         resumed_at = attempts[index + 1]["start_step"] if index + 1 < len(attempts) else attempt["last_step"]
-        useful = max(0, min(attempt["last_step"], resumed_at) - attempt["start_step"])
+        kept.append(max(0, min(attempt["last_step"], resumed_at) - attempt["start_step"]))
+    return kept
+
+
+def kept_wall_time(attempts: list[dict]) -> tuple[float, float]:
+    """(kept, discarded) wall seconds of :func:`training_attempts`: each attempt's wall time split in proportion
+    to its :func:`kept_steps`."""
+    kept = discarded = 0.0
+    for index, (attempt, useful) in enumerate(zip(attempts, kept_steps(attempts), strict=True)):
+        done = attempt["last_step"] - attempt["start_step"]
         share = useful / done if done > 0 else float(index + 1 == len(attempts))
         kept += attempt["wall_s"] * share
         discarded += attempt["wall_s"] * (1 - share)
     return kept, discarded
+
+
+def checkpoint_commits(attempts: list[dict]) -> list[str]:
+    """The project commits whose training steps the final checkpoint holds (``"not recorded"`` for an attempt
+    without one); an attempt thrown away by a restart from scratch does not count, and the last always does."""
+    last = len(attempts) - 1
+    return sorted({attempt["commit"] or "not recorded"
+                   for index, (attempt, useful) in enumerate(zip(attempts, kept_steps(attempts), strict=True))
+                   if useful > 0 or index == last})
 
 
 def loss_curve(log_path: str | Path, log_freq: int) -> list[dict[str, float]]:
