@@ -231,8 +231,8 @@ class VGDPConfig(PreTrainedConfig):
     # ------------------------------------------------------------------ modalities
     @property
     def encoder_class(self) -> type:
-        """The observation-encoder class of ``encoder`` / ``fusion`` (``policy/variants.py``); imported on first use,
-        since it holds the network code, which the study tools (reading configs only) must not load."""
+        """The observation-encoder class of ``encoder`` / ``fusion`` (``policy/paper_encoders.py``); imported on
+        first use, since it holds the network code, which the study tools (reading configs only) must not load."""
         from lerobot_vgdp.policy.observation_encoder import encoder_class
 
         return encoder_class(self.encoder, self.fusion)

@@ -11,7 +11,7 @@ Everything that differs between variants lives in its class, which declares what
 
 The policy and its processors only ask the variant. A variant registers with :func:`register_encoder` under its
 ``encoder`` name (and, for VGDP's fusion ablations, its ``fusion`` name); ``VGDPConfig.encoder`` / ``fusion``
-select it. Adding one is one class and its registration (see ``policy/variants.py`` and ``tests``).
+select it. Adding one is one class and its registration (see ``policy/paper_encoders.py`` and ``tests``).
 Module attribute names (``state_encoder``, ``image_encoder``, ``point_encoder``, ``fusion``) are part of the
 checkpoint format: they are the state-dict keys of saved models.
 """
@@ -55,7 +55,7 @@ def registered_fusions(encoder: str | None = None) -> list[str]:
 
 def encoder_class(encoder: str, fusion: str) -> type["ObservationEncoder"]:
     """The class of ``encoder`` (VGDP: of its ``fusion``); a ValueError names the registered choices."""
-    from lerobot_vgdp.policy import variants  # noqa: F401  (registers the shipped encoders)
+    from lerobot_vgdp.policy import paper_encoders  # noqa: F401  (registers the shipped encoders)
 
     if fusion not in registered_fusions():
         raise ValueError(f"`fusion` must be one of {registered_fusions()}; got {fusion!r}.")
