@@ -5,12 +5,15 @@ paths → a real checkpoint, ``$(vgdp-configs path NAME)`` → the shipped file)
 
 - ``lerobot-train`` / ``lerobot-eval`` lines (also behind ``torchrun`` / ``accelerate launch``) go through LeRobot's
   own config parsing and ``validate()``, which is where a training line without ``--policy.repo_id`` fails;
-- the ``vgdp-*`` lines go through their own argument parsers;
+- the ``vgdp-*`` lines go through their own argument parsers, and a ``python <script>.py`` line (benchmarks/,
+  examples/) through its script's ``argparse`` parser, stopped right after parsing;
 - the rest is run by a named test: each program must be listed in ``COVERED_ELSEWHERE`` with the test that runs it,
   so a new kind of command cannot be documented untested.
 """
 
+import argparse
 import re
+import runpy
 import shlex
 import sys
 from pathlib import Path
@@ -46,8 +49,8 @@ COVERED_ELSEWHERE = {
     "lerobot-find-cameras": "LeRobot's own command (lists cameras)",
     "huggingface-cli": "the Hub's own login command",
     "hf": "the Hub's own login command",
-    "python": "examples/ and benchmarks/ scripts: tests/test_examples.py, tests/test_gpu_readiness.py",
-    ".venv/bin/python": "benchmarks/: tests/test_gpu_readiness.py, and they print their own baselines",
+    "python": "python -m of LeRobot's robot client and the simulated devices: tests/test_policy_server.py, "
+              "tests/test_real_robot_cli.py",
     "sudo": "system setup of the real robot's PC (real-time kernel, groups), docs/real_robot.md",
     "ping": "network check of the real robot, docs/real_robot.md",
 }
@@ -117,6 +120,32 @@ def check_lerobot_line(argv: list[str], monkeypatch) -> None:
         config.validate()
 
 
+class ArgumentsParsed(Exception):
+    """Raised by the patched ``argparse`` once a script's command line parsed: the script does no work."""
+
+
+def check_script_line(argv: list[str], monkeypatch) -> None:
+    """A documented ``python <script>.py ...`` line: the script exists and its parser accepts the arguments."""
+    script = REPO / argv[1]
+    assert script.is_file(), f"`{shlex.join(argv)}`: no such script {script}"
+    parse_args = argparse.ArgumentParser.parse_args
+
+    def parse_then_stop(self, args=None, namespace=None):
+        parse_args(self, args, namespace)
+        raise ArgumentsParsed
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", parse_then_stop)
+    monkeypatch.setattr(sys, "argv", [str(script), *argv[2:]])
+    monkeypatch.syspath_prepend(str(script.parent))  # the benchmarks import their siblings
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as error:
+        pytest.fail(f"`{shlex.join(argv)}` is refused by its parser (exit {error.code})")
+    except ArgumentsParsed:
+        return
+    pytest.fail(f"`{shlex.join(argv)}` finished without parsing a command line")
+
+
 COMMANDS = documented_commands()
 
 
@@ -130,6 +159,8 @@ def test_a_documented_command_is_valid_as_written(page, argv, checkpoint, tmp_pa
     program = argv[0]
     if program in ("lerobot-train", "lerobot-eval"):
         check_lerobot_line(argv, monkeypatch)
+    elif Path(program).name == "python" and argv[1].endswith(".py"):
+        check_script_line(argv, monkeypatch)
     elif program in ARGPARSE_CLIS:
         try:
             ARGPARSE_CLIS[program].build_parser().parse_args(argv[1:])
