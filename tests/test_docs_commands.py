@@ -120,7 +120,7 @@ def check_lerobot_line(argv: list[str], monkeypatch) -> None:
         config.validate()
 
 
-class ArgumentsParsed(Exception):
+class ArgumentsParsed(Exception):  # noqa: N818 (a signal that parsing ended, not an error)
     """Raised by the patched ``argparse`` once a script's command line parsed: the script does no work."""
 
 
