@@ -1,5 +1,6 @@
 """Unit tests of the VGDP model: encoders, fusion and modality dropout, every ablation, EMA, missing modalities."""
 
+import json
 import logging
 
 import pytest
@@ -367,6 +368,13 @@ def test_training_forwards_draw_from_the_saved_randomness_not_the_global_rng(tmp
     torch.set_rng_state(global_state)
     torch.testing.assert_close(resumed.forward(batch)[0], second)
     assert torch.equal(torch.get_rng_state(), global_state)  # the global RNG is left as it was
+
+
+def test_a_config_saved_by_lerobot_07_with_its_dtype_field_loads(tmp_path):
+    small_config()._save_pretrained(tmp_path)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    (tmp_path / "config.json").write_text(json.dumps({**saved, "dtype": None}))  # as LeRobot 0.7 writes it
+    assert VGDPConfig.from_pretrained(tmp_path).num_points == small_config().num_points
 
 
 def test_truncated_weights_file_is_named_in_the_error(tmp_path):

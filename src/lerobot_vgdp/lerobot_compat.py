@@ -18,6 +18,16 @@ def is_lerobot_07() -> bool:
     return lerobot_version() >= Version("0.7")
 
 
+def base_config_saves_dtype() -> bool:
+    """Whether LeRobot's ``PreTrainedConfig`` has the ``dtype`` field that 0.7 writes into every config.json. Where
+    it has not (0.6.1), ``VGDPConfig`` declares it itself, so a checkpoint saved on 0.7 still loads."""
+    from dataclasses import fields
+
+    from lerobot.configs.policies import PreTrainedConfig
+
+    return "dtype" in {f.name for f in fields(PreTrainedConfig)}
+
+
 def no_experiment_tracker() -> list[str]:
     """The ``lerobot-train`` flag that keeps a run off the experiment tracker: 0.6 logs to Weights & Biases when
     asked, 0.7 to Trackio by default (and may push to a Hugging Face Space), and each refuses the other's flag."""

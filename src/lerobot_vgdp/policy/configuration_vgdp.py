@@ -1,6 +1,6 @@
 """Configuration of the Visual-Geometry Diffusion Policy (policy type ``vgdp``)."""
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
 import torch
 from lerobot.configs.policies import PreTrainedConfig
@@ -17,6 +17,7 @@ from lerobot_vgdp.geometry.camera import (
     feature_size,
     read_camera_params,
 )
+from lerobot_vgdp.lerobot_compat import base_config_saves_dtype
 
 SCHEDULERS = ("DDPM", "DDIM")
 PREDICTION_TYPES = ("epsilon", "sample")
@@ -194,10 +195,8 @@ class VGDPConfig(PreTrainedConfig):
     optimizer_weight_decay: float = 1e-6
     scheduler_name: str = "cosine"
     scheduler_warmup_steps: int = 500
-    if "dtype" not in {f.name for f in fields(PreTrainedConfig)}:
-        # LeRobot 0.7 saves its base config's `dtype` in config.json; 0.6.1 knows no such field and would refuse
-        # to load those checkpoints without this one (always None here: the weights are stored in float32).
-        dtype: str | None = None
+    if not base_config_saves_dtype():
+        dtype: str | None = None  # always None here: the weights are stored in float32
 
     def __post_init__(self):
         super().__post_init__()
