@@ -1,29 +1,9 @@
 """A depth-sensor error model that makes the simulator's perfect metric depth look like an RGB-D camera's.
 
-The model follows how an active-stereo / structured-light camera (e.g. an Intel RealSense D4xx) measures depth:
-from the disparity ``d = f·b / z`` between two views (focal length ``f`` in pixels, baseline ``b``), with a
-matching error that is roughly constant in disparity (a fraction of a pixel). A constant disparity error ``δd``
-is a depth error ``δz = z² · δd / (f·b)``, so both the noise and the quantization step grow with the square of
-the distance. Per frame, on a depth map in metres (and the pixel-aligned RGB):
-
-1. **Missing pixels** (written as 0, the project's "no depth", see ``lerobot_vgdp.geometry.depth``):
-   - *no return*: non-finite, non-positive and farther than ``max_range_m`` (the simulator's far plane);
-   - *depth discontinuities*: a pixel whose depth departs by more than ``edge_threshold_m`` from the plane through
-     its two neighbours in a row or a column (inverse depth is affine in the pixel coordinates on a plane, so a
-     slanted surface is never an edge), grown by ``edge_width_px``: the occlusion band a stereo matcher loses;
-     each such pixel is missing with probability ``edge_dropout``;
-   - *dark surfaces*: RGB luma below ``dark_threshold`` (a dark surface absorbs the projected IR pattern and
-     gives the matcher no texture), missing with probability ``dark_dropout``;
-   - *speckle*: any pixel, with probability ``random_dropout``.
-   Specular surfaces are not modelled: the scenes' materials carry no per-surface glossiness that would tell a
-   shiny from a matte surface, and the renderer draws no reflections.
-2. **Noise**: ``z + N(0, (sigma_at_1m_m · z²)²)``, independent per pixel.
-3. **Quantization**: inverse depth rounded to multiples of ``disparity_step_at_1m_m`` (1/m), i.e. a depth step of
-   ``disparity_step_at_1m_m · z²``, then depth rounded to ``depth_unit_m`` (1 mm: a camera's uint16 millimetres).
-
-Per episode, the env draws a noise strength from the pool of its split (``DEPTH_NOISE_STRENGTH_POOLS``: IID and
-disjoint OOD factors, like the scene randomizations) that scales the noise and every dropout probability of the
-named preset (``DEPTH_NOISE_PRESETS``); the quantization is the sensor's and stays fixed.
+An active-stereo camera's error model (e.g. an Intel RealSense D4xx), per frame on a depth map in metres: missing
+pixels (0) with no return, at depth discontinuities, on dark surfaces and as speckle; noise and quantization
+growing with the square of the distance. Each episode scales the noise and the dropouts by a strength drawn from
+its split's pool. The model, its physics and its parameters: docs/simulation.md, section "The depth error model".
 """
 
 from dataclasses import asdict, dataclass, fields, replace

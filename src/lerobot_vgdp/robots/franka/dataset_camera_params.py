@@ -1,28 +1,10 @@
 """Puts the robot's camera parameters into the dataset ``lerobot-record`` / ``lerobot-rollout`` is writing.
 
-Why a hook that looks for the dataset in memory (the decision, after reading LeRobot 0.6.1):
-
-- ``lerobot-record`` / ``lerobot-rollout`` build the dataset features from ``robot.observation_features``
-  through ``hw_to_dataset_features``, which gives each depth feature ``info = {"is_depth_map": True}`` and
-  has no way to carry more; the observation processors between them only see ``PolicyFeature``
-  (type, shape), and the CLI cannot add a processor step. The dataset is never handed to the robot.
-- The alternatives are worse: patching ``hw_to_dataset_features`` changes LeRobot for every robot in the
-  process; a side file next to the dataset breaks the data contract (params in ``meta/info.json``); a
-  mandatory ``vgdp-set-camera`` run after every recording is easy to forget.
-- The dataset's ``LeRobotDatasetMetadata`` lives in the same process and records ``robot_type``; its
-  ``info`` is the single in-memory source LeRobot writes to ``meta/info.json`` on every ``save_episode``.
-
-So the robot finds the open metadata objects, merges the data contract's ``camera_intrinsics`` /
-``camera_extrinsics`` into the matching ``observation.images.<cam>_depth`` feature's ``info`` (in memory,
-so LeRobot's later writes keep them) and writes ``info.json`` once, atomically. It runs on ``connect()``
-(``lerobot-record`` creates the dataset before connecting the robot) and on ``disconnect()``
-(``lerobot-rollout`` creates it after). Cost: one ``gc.get_objects()`` scan (~0.1 s with torch loaded),
-twice per session, outside the control loop; none at all unless LeRobot's dataset module is loaded.
-
-What it never touches: datasets of another ``robot_type``, depth features that are not this robot's
-cameras (name and height x width must match) or not depth maps, and depth features that already hold
-camera parameters (a dataset opened by ``lerobot-replay``, or one resumed with ``--resume=true``: its
-recorded episodes were taken with those parameters; a mismatch is logged, ``vgdp-set-camera`` fixes it).
+LeRobot builds the dataset's features itself and never hands the dataset to the robot, so on ``connect()`` and
+``disconnect()`` the robot finds the open ``LeRobotDatasetMetadata`` of its ``robot_type`` in memory, merges the
+data contract's camera parameters into its matching depth features' ``info`` and writes ``info.json`` once,
+atomically. Features that already hold parameters are left alone. Why a hook, and what it never touches:
+docs/real_robot.md, section "Camera parameters".
 """
 
 import gc
