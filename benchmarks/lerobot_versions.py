@@ -10,7 +10,6 @@ with each venv's ``lerobot-train`` (same seed, same samples) and writes both cur
 
 import argparse
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -19,9 +18,9 @@ from pathlib import Path
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.study.preset import load_preset
 from lerobot_vgdp.study.provenance import project_commit
+from lerobot_vgdp.study.training_log import step_timings
 
 REPO = Path(__file__).resolve().parents[1]
-LOG_LINE = re.compile(r"step:(\d+) .*?loss:(\S+) grdn:(\S+)")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -57,8 +56,8 @@ def curve(venv: Path, dataset: Path, args: argparse.Namespace, work: Path) -> li
     result = subprocess.run(command, capture_output=True, text=True, env=env)
     if result.returncode != 0:
         raise RuntimeError(f"{' '.join(command)} failed:\n{result.stderr[-3000:]}")
-    return [{"step": int(m[1]), "loss": float(m[2]), "grad_norm": float(m[3])}
-            for m in LOG_LINE.finditer(result.stdout + result.stderr)]
+    return [{key: row[key] for key in ("step", "loss", "grad_norm")}
+            for row in step_timings(result.stdout + result.stderr)]
 
 
 def main(argv: list[str] | None = None) -> None:

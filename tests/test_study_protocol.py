@@ -121,7 +121,7 @@ def test_step_timings_read_the_same_data_time_from_lerobot_06_and_07_lines():
     ])
     rows = step_timings(output)
     assert [row["step"] for row in rows] == [700, 1000]
-    assert rows[0] == {"step": 700, "loss": 0.069, "updt_s": 0.491, "data_s": 0.094}
+    assert rows[0] == {"step": 700, "loss": 0.069, "grad_norm": 1.326, "updt_s": 0.491, "data_s": 0.094}
     assert rows[1]["updt_s"] == 3.926 and abs(rows[1]["data_s"] - (0.638 + 0.139)) < 1e-12
 
 

@@ -157,14 +157,14 @@ def loss_curve(log_path: str | Path, log_freq: int) -> list[dict[str, float]]:
 
 
 def step_timings(output: str) -> list[dict[str, float]]:
-    """Every logged step of a ``lerobot-train`` output, in order: the printed ``step``, ``loss``, ``updt_s`` and
-    ``data_s``. LeRobot 0.7 logs the preprocessor's time apart (``prep_s``, printed before ``updt_s``) and 0.6
-    inside ``data_s``, so ``data_s`` here is their sum: the same quantity on both releases."""
+    """Every logged step of a ``lerobot-train`` output, in order: the printed ``step``, ``loss``, ``grad_norm``,
+    ``updt_s`` and ``data_s``. LeRobot 0.7 logs the preprocessor's time apart (``prep_s``, printed before
+    ``updt_s``) and 0.6 inside ``data_s``, so ``data_s`` here is their sum: the same quantity on both releases."""
     rows = []
     for line in output.splitlines():
         if " step:" not in line or "updt_s:" not in line:
             continue
         metrics = {key: _number(value) for key, value in METRIC.findall(line[line.index(" step:"):])}
-        rows.append({"step": metrics["step"], "loss": metrics["loss"], "updt_s": metrics["updt_s"],
-                     "data_s": metrics["data_s"] + metrics.get("prep_s", 0.0)})
+        rows.append({"step": metrics["step"], "loss": metrics["loss"], "grad_norm": metrics["grdn"],
+                     "updt_s": metrics["updt_s"], "data_s": metrics["data_s"] + metrics.get("prep_s", 0.0)})
     return rows
