@@ -18,7 +18,8 @@ def test_the_demo_trains_a_vgdp_policy_that_closes_the_box(tmp_path):
     assert re.search(r"closed-loop success:\s+[\d.]+ % trained, [\d.]+ % untrained", result.stdout)
     summary = json.loads((tmp_path / "outputs/demo/summary.json").read_text())
     trained, untrained = summary["success"]["trained"], summary["success"]["untrained"]
-    # 300 steps closed the box in 90 % of 10 episodes when measured; the untrained network in 0 %
+    # results/demo_learning/steps300_episodes10.json (benchmarks/demo_learning.py, 5 training seeds): trained
+    # 70-100 % (mean 86; this seed, 1000: 90 %), untrained 0 % each time; 50 % leaves 20 points below the worst
     assert trained >= 50 and trained > untrained, (trained, untrained)
     assert (tmp_path / "outputs/demo/eval/videos").is_dir()
 
