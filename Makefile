@@ -30,12 +30,12 @@ demo: setup
 
 # Two pytest-xdist workers: most tests wait on one single-threaded subprocess (a fresh interpreter importing torch
 # and LeRobot), so two at once nearly halve the wall time; tests/conftest.py gives each worker its share of the cores.
-# The slow tests go by file, so that a module's expensive fixtures are built once.
+# loadgroup: the tests of simulated hardware share one worker, and the slow tests go by file (tests/conftest.py).
 test: setup
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 test-slow: setup
-	$(BIN)/python -m pytest -q -m slow -n 2 --dist loadfile --durations=12
+	$(BIN)/python -m pytest -q -m slow -n 2 --dist loadgroup --durations=12
 
 lint: setup
 	$(BIN)/ruff check src tests benchmarks examples scripts

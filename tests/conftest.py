@@ -18,6 +18,18 @@ import pytest  # noqa: E402
 import lerobot_policy_vgdp  # noqa: E402, F401  (registers VGDP with LeRobot, as LeRobot's own commands do)
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """Groups for ``--dist loadgroup`` (the Makefile's). Tests of simulated hardware (the Franka, GELLO) carry
+    ``xdist_group("simulated_hardware")``: each device answers from a thread in real time (franky-sim's 1 kHz
+    loop), and two of them on the two workers of 2 cores starved each other (steps over 33 ms, a stop motion that
+    never ended, a hand that went on closing), which one busy CPU process beside them does not. Every other slow
+    test goes by file, so that a module's expensive fixtures (a trained checkpoint) are built once."""
+    for item in items:
+        if item.get_closest_marker("slow") and not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
+
+
 @pytest.fixture(autouse=True)
 def _isolated_caches(tmp_path_factory, monkeypatch):
     """Point-cloud cache and LeRobot calibration dir live in a per-session temp dir, never in ~/.cache."""

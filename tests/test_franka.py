@@ -23,6 +23,10 @@ from lerobot_vgdp.robots.franka.command_log import read_command_log
 from lerobot_vgdp.robots.franka.franka import Franka
 from lerobot_vgdp.robots.franka.simulated_franka import SimulatedFranka
 
+# Simulated hardware answers in real time from a thread: two devices on 2 cores starve each other
+# (tests/conftest.py, "simulated_hardware").
+pytestmark = pytest.mark.xdist_group("simulated_hardware")
+
 
 class FakeJointState:
     def __init__(self, position):

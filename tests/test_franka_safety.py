@@ -19,6 +19,10 @@ from lerobot_vgdp.robots.franka.franka import Franka
 from lerobot_vgdp.robots.franka.kinematics import checked_points, tcp_pose
 from lerobot_vgdp.robots.franka.safety import Workspace, keep_in_workspace, limit_targets
 
+# Simulated hardware answers in real time from a thread: two devices on 2 cores starve each other
+# (tests/conftest.py, "simulated_hardware").
+pytestmark = pytest.mark.xdist_group("simulated_hardware")
+
 BOX = Workspace(box_min=np.array([0.2, -0.4, 0.1]), box_max=np.array([0.6, 0.4, 0.8]), table_z=0.005)
 
 

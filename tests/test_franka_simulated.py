@@ -23,8 +23,9 @@ from test_rgbd_camera_realsense import realsense  # noqa: E402, F401  (the fixtu
 
 from lerobot_vgdp.robots.franka.simulated_franka import SimulatedFranka  # noqa: E402
 
-# A stalled control loop (a gripper command that blocks) must fail the test, not hang the suite.
-pytestmark = pytest.mark.timeout(90, method="thread")  # "signal" cannot interrupt a blocked libfranka call
+# A stalled control loop fails the test, not hangs the suite ("signal" cannot interrupt a blocked libfranka call);
+# simulated hardware runs on one xdist worker at a time (tests/conftest.py, "simulated_hardware").
+pytestmark = [pytest.mark.timeout(90, method="thread"), pytest.mark.xdist_group("simulated_hardware")]
 FPS = 30
 PERIOD_S = 1 / FPS
 OBJECT_WIDTH = 0.03

@@ -17,6 +17,10 @@ from lerobot_vgdp.teleoperators.gello.simulated_device import (
     ticks_for_pose,
 )
 
+# Simulated hardware answers in real time from a thread: two devices on 2 cores starve each other
+# (tests/conftest.py, "simulated_hardware").
+pytestmark = pytest.mark.xdist_group("simulated_hardware")
+
 TICK = 2 * math.pi / 4096
 
 

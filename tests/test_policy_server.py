@@ -214,6 +214,7 @@ def test_a_missing_checkpoint_folder_is_named_by_the_server(tmp_path, monkeypatc
 
 
 @pytest.mark.slow  # two processes importing LeRobot, then a live control loop: over a minute
+@pytest.mark.xdist_group("simulated_hardware")  # it drives the simulated Franka (tests/conftest.py)
 @pytest.mark.timeout(240)
 def test_robot_client_drives_the_simulated_franka_through_vgdp_policy_server(tmp_path):
     port = _free_port()

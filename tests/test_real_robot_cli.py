@@ -24,7 +24,9 @@ from lerobot_vgdp.teleoperators.gello.simulated_device import SimulatedGelloDevi
 
 BIN = Path(sys.executable).parent
 FPS = 10
-pytestmark = pytest.mark.slow
+# A simulated Franka and a simulated GELLO serve real-time loops: one xdist worker at a time runs simulated hardware
+# (tests/conftest.py, "simulated_hardware").
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("simulated_hardware")]
 
 
 def _answer_prompts(process: subprocess.Popen, prompts_and_actions, timeout_s: float = 120) -> str:
