@@ -156,7 +156,7 @@ def test_stale_observation_stops_the_arm(sim, connect):
         robot.send_action(_action(np.append(HOME_QPOS, 0.04)))
     robot.get_observation()
     time.sleep(0.08)
-    with pytest.raises(StaleObservationError, match="observation is 0.[0-9]+ s old"):
+    with pytest.raises(StaleObservationError, match=r"observation is [0-9]+\.[0-9]{3} s old"):
         robot.send_action(_action(np.append(HOME_QPOS, 0.04)))
     np.testing.assert_allclose(_wait_until_still(sim), HOME_QPOS, atol=1e-3)
     robot.disconnect()

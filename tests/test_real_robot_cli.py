@@ -218,7 +218,8 @@ def test_recording_interrupted_by_a_vanished_gello_keeps_the_saved_episode(gello
     from lerobot.datasets import LeRobotDataset
 
     dataset = LeRobotDataset("local/franka_gello", root=root, video_backend="pyav")
-    assert dataset.num_episodes == 1 and len(dataset) == FPS
+    # LeRobot's wall-clock loop records at most FPS frames in the 1 s episode, fewer when a step overruns its period.
+    assert dataset.num_episodes == 1 and 0 < len(dataset) <= FPS
     assert dataset[len(dataset) - 1]["observation.images.front_depth"].shape == (1, 96, 128)
 
 
