@@ -27,8 +27,8 @@ def test_losses_and_unresolved_leads_are_told_apart():
         "- close_box L0 OOD: **dp 96 %** ≥ vgdp 40 % (Fisher p < 0.001: a clear difference)"]
     # 90 vs 86 of 50 is not resolved; 90 vs 20 is, and is not mentioned.
     assert unresolved_vgdp_leads(report) == [
-        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %, p = 0.76), but at Fisher p ≥ 0.05 the episodes per "
-        "cell do not resolve these differences."]
+        "- VGDP leads: vgdp over dp in close_box L0 IID (90 vs 86 %, p = 0.76), but at Fisher p ≥ 0.05 the "
+        "episodes per cell do not resolve these differences."]
 
 
 def test_a_difference_fishers_test_resolves_is_clear_though_the_intervals_overlap():
@@ -44,8 +44,8 @@ def test_a_clean_sheet_is_scoped_and_every_unresolved_lead_names_its_baseline():
     assert where_vgdp_does_not_win(report, study_complete=False) == [
         "- nowhere in the cells measured so far: vgdp has the highest success in every cell."]
     assert unresolved_vgdp_leads(report) == [
-        "- vgdp leads over dp in close_box L0 IID (90 vs 86 %, p = 0.76); over dp in close_box L0 OOD (90 vs 84 %, "
-        "p = 0.55), but at Fisher p ≥ 0.05 the episodes per cell do not resolve these differences."]
+        "- VGDP leads: vgdp over dp in close_box L0 IID (90 vs 86 %, p = 0.76); vgdp over dp in close_box L0 OOD "
+        "(90 vs 84 %, p = 0.55), but at Fisher p ≥ 0.05 the episodes per cell do not resolve these differences."]
 
 
 def test_a_tie_is_not_a_win_and_unresolved_losses_say_so():
@@ -55,7 +55,21 @@ def test_a_tie_is_not_a_win_and_unresolved_losses_say_so():
         "- close_box L0 OOD: **dp3 74 %** ≥ vgdp 70 % (Fisher p = 0.824: not resolved by these episodes)",
     ]
     assert unresolved_vgdp_leads(report) == []
-    assert where_vgdp_does_not_win(report_of({("vgdp", "iid"): 50.0})) == ["- no other policy has been measured yet."]
+    assert where_vgdp_does_not_win(report_of({("vgdp", "iid"): 50.0})) == [
+        "- no other policy has been measured in a cell of VGDP's yet."]
+
+
+def test_a_cell_on_noisy_depth_is_compared_with_vgdp_on_the_same_noise():
+    # The VGDP row is found by its plain name though a noisy-depth run comes first; dp+realsense meets
+    # vgdp+realsense, dp meets vgdp, and a noisy cell with no noisy VGDP beside it is compared with nothing.
+    report = report_of({("vgdp+realsense", "iid"): 64.0, ("dp+realsense", "iid"): 70.0, ("vgdp", "iid"): 6.0,
+                        ("dp", "iid"): 40.0, ("dp3+realsense", "ood"): 90.0})
+    report["runs"] = [{"policy": "vgdp+realsense", "paper_row": "VGDP"}, {"policy": "vgdp", "paper_row": "VGDP"}]
+    assert where_vgdp_does_not_win(report) == [
+        "- close_box L0 IID: **dp 40 %** ≥ vgdp 6 % (Fisher p < 0.001: a clear difference)",
+        "- close_box L0 IID: **dp+realsense 70 %** ≥ vgdp+realsense 64 % (Fisher p = 0.671: not resolved by these "
+        "episodes)",
+    ]
 
 
 def test_only_the_marked_blocks_of_the_preset_are_rewritten(tmp_path):

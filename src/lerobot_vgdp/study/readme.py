@@ -41,21 +41,26 @@ def end_marker(preset: str, block: str = "results") -> str:
 
 
 def _vgdp_policy(report: dict) -> str | None:
-    rows = {run["policy"]: run.get("paper_row") for run in report.get("runs", [])}
+    """The policy that is the paper's VGDP row, by its name without depth noise (``vgdp+realsense`` is VGDP on noisy
+    depth, compared with the other policies on the same noise)."""
+    rows = {run["policy"].partition("+")[0]: run.get("paper_row") for run in report.get("runs", [])}
     return next((policy for policy, row in rows.items() if row == "VGDP"), "vgdp" if "vgdp" in rows else None)
 
 
-def _against_vgdp(report: dict) -> list[tuple[str, str, int, str, dict, dict, float]]:
-    """(policy, task, level, split, its cell, VGDP's cell, Fisher's exact p of the two) per other cell."""
+def _against_vgdp(report: dict) -> list[tuple[str, str, str, int, str, dict, dict, float]]:
+    """(policy, the VGDP it is compared with, task, level, split, its cell, VGDP's cell, Fisher's exact p of the
+    two) per other cell; a cell is compared with VGDP's on the same depth noise."""
     vgdp = _vgdp_policy(report)
     cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
     pairs = []
     for (policy, task, level, split), cell in sorted(cells.items()):
-        own = cells.get((vgdp, task, level, split))
-        if policy == vgdp or own is None:
+        noise = policy.partition("+")[2]
+        reference = f"{vgdp}+{noise}" if noise else vgdp
+        own = cells.get((reference, task, level, split))
+        if policy == reference or own is None:
             continue
         counts = [(round(c["pc_success"] * c["n_episodes"] / 100), c["n_episodes"]) for c in (cell, own)]
-        pairs.append((policy, task, level, split, cell, own, fisher_exact_p(*counts[0], *counts[1])))
+        pairs.append((policy, reference, task, level, split, cell, own, fisher_exact_p(*counts[0], *counts[1])))
     return pairs
 
 
@@ -67,28 +72,27 @@ def where_vgdp_does_not_win(report: dict, study_complete: bool = True) -> list[s
     """One line per cell where another policy's success is at least VGDP's, with Fisher's exact p of the two (at
     p ≥ 0.05 the episodes do not resolve the difference); while cells are still missing (``study_complete``
     false) a clean sheet is said to hold only for the cells measured so far."""
-    vgdp = _vgdp_policy(report)
-    if not any(c["policy"] != vgdp for c in report["cells"]):
-        return ["- no other policy has been measured yet."]
-    losses = [f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {vgdp} "
+    pairs = _against_vgdp(report)
+    if not pairs:
+        return ["- no other policy has been measured in a cell of VGDP's yet."]
+    losses = [f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {reference} "
               f"{own['pc_success']:.0f} % (Fisher p {_p_text(p)}: "
               f"{'a clear difference' if p < SIGNIFICANCE else 'not resolved by these episodes'})"
-              for policy, task, level, split, cell, own, p in _against_vgdp(report)
+              for policy, reference, task, level, split, cell, own, p in pairs
               if cell["pc_success"] >= own["pc_success"]]
     scope = "in this study" if study_complete else "in the cells measured so far"
-    return losses or [f"- nowhere {scope}: {vgdp} has the highest success in every cell."]
+    return losses or [f"- nowhere {scope}: {_vgdp_policy(report)} has the highest success in every cell."]
 
 
 def unresolved_vgdp_leads(report: dict) -> list[str]:
     """The cells where VGDP is ahead of another policy but Fisher's p is at least 0.05, in one line."""
-    vgdp = _vgdp_policy(report)
-    leads = [f"over {policy} in {task} L{level} {split.upper()} ({own['pc_success']:.0f} vs "
+    leads = [f"{reference} over {policy} in {task} L{level} {split.upper()} ({own['pc_success']:.0f} vs "
              f"{cell['pc_success']:.0f} %, p = {p:.2f})"
-             for policy, task, level, split, cell, own, p in _against_vgdp(report)
+             for policy, reference, task, level, split, cell, own, p in _against_vgdp(report)
              if p >= SIGNIFICANCE and own["pc_success"] > cell["pc_success"]]
     if not leads:
         return []
-    return [f"- {vgdp} leads {'; '.join(leads)}, but at Fisher p ≥ {SIGNIFICANCE} the episodes per cell do not "
+    return [f"- VGDP leads: {'; '.join(leads)}, but at Fisher p ≥ {SIGNIFICANCE} the episodes per cell do not "
             "resolve these differences."]
 
 
