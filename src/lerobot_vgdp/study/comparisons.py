@@ -13,6 +13,8 @@ from collections import defaultdict
 from dataclasses import replace
 from itertools import combinations
 
+from lerobot_vgdp.study.layout import policy_and_noise
+
 
 def fisher_exact_p(successes_a: int, episodes_a: int, successes_b: int, episodes_b: int) -> float:
     """Two-sided p-value of Fisher's exact test of the 2×2 table (successes and failures of a and of b)."""
@@ -53,10 +55,6 @@ def pool_seeds(results: list, base_seed: int | None) -> tuple[list, list[dict]]:
     return pooled, rows
 
 
-def _noise(policy: str) -> str:
-    return policy.partition("+")[2]
-
-
 def pairwise_tests(pooled: list) -> list[dict]:
     """Fisher's exact test for every pair of policies of one task × level × split with the same depth noise."""
     by_cell: dict[tuple, list] = defaultdict(list)
@@ -65,7 +63,7 @@ def pairwise_tests(pooled: list) -> list[dict]:
     tests = []
     for (task, level, split), cells in sorted(by_cell.items()):
         for a, b in combinations(sorted(cells, key=lambda c: c.policy), 2):
-            if _noise(a.policy) != _noise(b.policy):
+            if policy_and_noise(a.policy)[1] != policy_and_noise(b.policy)[1]:
                 continue
             tests.append({
                 "task": task, "level": level, "split": split, "policies": [a.policy, b.policy],

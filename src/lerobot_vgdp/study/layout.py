@@ -55,3 +55,15 @@ def parse_run_dir(path: Path) -> tuple[str, str, int, str, int | None]:
     noise = noise_dir.name.removeprefix(DEPTH_NOISE_DIR) if noise_dir.name.startswith(DEPTH_NOISE_DIR) else "none"
     level_dir = noise_dir if noise == "none" else noise_dir.parent
     return level_dir.parent.parent.name, level_dir.parent.name, int(level_dir.name.removeprefix("level")), noise, seed
+
+
+def policy_label(policy: str, depth_noise: str) -> str:
+    """The policy's name in the report: a run with depth noise is ``<policy>+<noise>`` (a variant name cannot hold
+    a ``+``)."""
+    return policy if depth_noise == "none" else f"{policy}+{depth_noise}"
+
+
+def policy_and_noise(label: str) -> tuple[str, str]:
+    """The policy and depth noise a report name (:func:`policy_label`) stands for."""
+    policy, _, noise = label.partition("+")
+    return policy, noise or "none"

@@ -14,6 +14,7 @@ The paper's columns are matched to this project's policies by their ``paper row`
 number of ours comes from the report dict; nothing here computes a result.
 """
 
+from lerobot_vgdp.study.layout import policy_and_noise
 from lerobot_vgdp.study.markdown import markdown_table, success_with_interval
 from lerobot_vgdp.study.paper_numbers import (
     PAPER_ANALOGUES,
@@ -26,23 +27,18 @@ from lerobot_vgdp.study.paper_numbers import (
 )
 
 
-def _policy_and_noise(label: str) -> tuple[str, str]:
-    policy, _, noise = label.partition("+")
-    return policy, noise or "none"
-
-
 def _base_policies(report: dict) -> list[str]:
-    return sorted({_policy_and_noise(cell["policy"])[0] for cell in report["cells"]})
+    return sorted({policy_and_noise(cell["policy"])[0] for cell in report["cells"]})
 
 
 def _paper_row_of(report: dict) -> dict[str, str]:
-    return {_policy_and_noise(run["policy"])[0]: run["paper_row"] for run in report.get("runs", [])
+    return {policy_and_noise(run["policy"])[0]: run["paper_row"] for run in report.get("runs", [])
             if run.get("paper_row")}
 
 
 def _cells(report: dict) -> dict[tuple, dict]:
     """(policy, noise, task, level, split) → pooled cell."""
-    return {(*_policy_and_noise(c["policy"]), c["task"], c["level"], c["split"]): c for c in report["cells"]}
+    return {(*policy_and_noise(c["policy"]), c["task"], c["level"], c["split"]): c for c in report["cells"]}
 
 
 def _percent(fraction: float | None) -> str:

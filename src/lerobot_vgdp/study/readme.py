@@ -14,7 +14,7 @@ from pathlib import Path
 
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically
 from lerobot_vgdp.study.comparisons import fisher_exact_p
-from lerobot_vgdp.study.layout import EVAL_INFO, RUNS_DIR, cell_dir
+from lerobot_vgdp.study.layout import EVAL_INFO, RUNS_DIR, cell_dir, policy_and_noise, policy_label
 from lerobot_vgdp.study.paper_tables import cross_level_table, cross_task_table, noisy_depth_table
 from lerobot_vgdp.study.provenance import hardware_summary
 from lerobot_vgdp.study.report_markdown import (
@@ -43,7 +43,7 @@ def end_marker(preset: str, block: str = "results") -> str:
 def _vgdp_policy(report: dict) -> str | None:
     """The policy that is the paper's VGDP row, by its name without depth noise (``vgdp+realsense`` is VGDP on noisy
     depth, compared with the other policies on the same noise)."""
-    rows = {run["policy"].partition("+")[0]: run.get("paper_row") for run in report.get("runs", [])}
+    rows = {policy_and_noise(run["policy"])[0]: run.get("paper_row") for run in report.get("runs", [])}
     return next((policy for policy, row in rows.items() if row == "VGDP"), "vgdp" if "vgdp" in rows else None)
 
 
@@ -54,8 +54,7 @@ def _against_vgdp(report: dict) -> list[tuple[str, str, str, int, str, dict, dic
     cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
     pairs = []
     for (policy, task, level, split), cell in sorted(cells.items()):
-        noise = policy.partition("+")[2]
-        reference = f"{vgdp}+{noise}" if noise else vgdp
+        reference = policy_label(vgdp, policy_and_noise(policy)[1])
         own = cells.get((reference, task, level, split))
         if policy == reference or own is None:
             continue
@@ -137,8 +136,8 @@ def _setup_lines(report: dict, preset: str, output_dir: str, page: str) -> list[
 def _eval_command(report_dir: Path, report: dict) -> list[str]:
     """The ``lerobot-eval`` line of one cell, with the machine's checkpoint path replaced by a placeholder."""
     for cell in report["cells"]:
-        policy, _, noise = cell["policy"].partition("+")
-        path = cell_dir(report_dir / RUNS_DIR, policy, cell["task"], cell["level"], cell["split"], noise or "none")
+        policy, noise = policy_and_noise(cell["policy"])
+        path = cell_dir(report_dir / RUNS_DIR, policy, cell["task"], cell["level"], cell["split"], noise)
         path = path / EVAL_INFO
         if not path.is_file():
             continue

@@ -40,6 +40,7 @@ from lerobot_vgdp.study.layout import (
     TRAIN_RESULT,
     all_run_dirs,
     parse_run_dir,
+    policy_label,
 )
 from lerobot_vgdp.study.report_markdown import report_markdown
 from lerobot_vgdp.study.training_log import checkpoint_commits
@@ -70,12 +71,6 @@ class CellResult:
     seed: int | None = None
 
 
-def _label(policy: str, depth_noise: str) -> str:
-    """The policy's name in the report: a run with depth noise is ``<policy>+<noise>`` (a variant name cannot hold
-    a ``+``)."""
-    return policy if depth_noise == "none" else f"{policy}+{depth_noise}"
-
-
 def load_results(runs_dir: str | Path) -> list[CellResult]:
     """Reads every ``<split>/eval_info.json`` of every run folder (:mod:`~lerobot_vgdp.study.layout`) under
     ``runs_dir``; a cell with depth noise is policy ``<policy>+<noise>``."""
@@ -85,7 +80,7 @@ def load_results(runs_dir: str | Path) -> list[CellResult]:
         for path in sorted(directory.glob(f"*/{EVAL_INFO}")):
             overall = json.loads(path.read_text())["overall"]
             results.append(CellResult(
-                policy=_label(policy, noise), task=task, level=level, split=path.parent.name,
+                policy=policy_label(policy, noise), task=task, level=level, split=path.parent.name,
                 pc_success=float(overall["pc_success"]), n_episodes=int(overall["n_episodes"]), seed=seed,
             ))
     return results
@@ -134,7 +129,7 @@ def load_runs(runs_dir: str | Path) -> list[RunRecord]:
         eval_commits = sorted({json.loads(path.read_text()).get("vgdp_study", {}).get("commit") or "not recorded"
                                for path in directory.glob(f"*/{EVAL_INFO}")})
         records.append(RunRecord(
-            policy=_label(policy, noise), task=task, level=level, train=content[TRAIN_RESULT],
+            policy=policy_label(policy, noise), task=task, level=level, train=content[TRAIN_RESULT],
             reliance=content[RELIANCE_RESULT], reliance_by_step=by_step, seed=seed, eval_commits=tuple(eval_commits),
         ))
     return records
