@@ -6,6 +6,7 @@ see what a fake that returns at once cannot: a stalled control loop, a buried er
 """
 
 import logging
+import os
 import sys
 import time
 
@@ -53,6 +54,22 @@ def _wait_for(condition, timeout_s: float = 5.0, what: str = "condition") -> Non
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what}")
         time.sleep(0.02)
+
+
+def _scheduling() -> tuple[int, int]:
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+
+
+def test_realtime_false_gives_the_connecting_thread_its_scheduling_back(connect):
+    # franky's Robot raises its caller to SCHED_FIFO 99 wherever it may, with RealtimeConfig.Ignore too.
+    before = _scheduling()
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except PermissionError:
+        pytest.skip("no right to real-time scheduling here, so libfranka cannot raise the thread either")
+    os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
+    connect()  # realtime=False
+    assert _scheduling() == before
 
 
 def test_a_gripper_command_never_delays_a_30_hz_step(sim, connect):

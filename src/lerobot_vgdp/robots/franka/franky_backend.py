@@ -18,9 +18,17 @@ What franky leaves to the caller, and how it is handled here:
   never raises; with ``on_motion_error=stop`` the next step then raises it, so a hold between steps (LeRobot
   0.7's rollout holds while the policy computes) cannot let the session go on past a reflex.
 - **The gripper** runs off the control loop (:mod:`.franky_gripper`): a width target never blocks a step.
+- **Scheduling.** franky's ``Robot`` raises the thread that constructs it to ``SCHED_FIFO`` priority 99 wherever the
+  process may (root, or an rtprio limit), even with ``RealtimeConfig.Ignore``, and franky's control thread, started
+  later from that thread, inherits it. With ``realtime=true`` that is the point. With ``realtime=false`` the
+  connecting thread (LeRobot's loop, and every thread it starts afterwards: torch's, a simulated device's) would
+  run at real-time priority unasked, and a busy-waiting one starves the others: the Dynamixel SDK's wait for an
+  answer kept a simulated GELLO's thread off the CPU for 0.9 s. So ``realtime=false`` gives the thread its own
+  scheduling back.
 """
 
 import logging
+import os
 import time
 
 import numpy as np
@@ -77,6 +85,7 @@ class FrankyBackend:
     def connect(self) -> None:
         franky = import_franky()
         realtime = franky.RealtimeConfig.Enforce if self.config.realtime else franky.RealtimeConfig.Ignore
+        scheduling = os.sched_getscheduler(0), os.sched_getparam(0)
         try:
             self._robot = franky.Robot(self.config.robot_ip, realtime_config=realtime)
             gripper = franky.Gripper(self.config.robot_ip)
@@ -96,6 +105,9 @@ class FrankyBackend:
                 f"Franka: could not connect to the control box at {self.config.robot_ip} ({error}). Check the "
                 "network cable, that FCI is activated in Desk and that the joints are unlocked."
             ) from error
+        finally:
+            if not self.config.realtime:  # module docstring, "Scheduling"
+                os.sched_setscheduler(0, *scheduling)
         self._franky = franky
         self._recover_or_raise("connecting")
         self._robot.relative_dynamics_factor = self.config.relative_dynamics_factor
