@@ -23,8 +23,10 @@ def pytest_collection_modifyitems(items):
     """Groups for ``--dist loadgroup`` (the Makefile's). Tests of simulated hardware (the Franka, GELLO) carry
     ``xdist_group("simulated_hardware")``: each device answers from a thread in real time (franky-sim's 1 kHz
     loop), and two of them on the two workers of 2 cores starved each other (steps over 33 ms, a stop motion that
-    never ended, a hand that went on closing), which one busy CPU process beside them does not. Every other slow
-    test goes by file, so that a module's expensive fixtures (a trained checkpoint) are built once."""
+    never ended, a hand that went on closing). Their threads had inherited SCHED_FIFO 99 from franky's Robot, which
+    the franky backend now undoes with realtime=false (robots/franka/franky_backend.py, "Scheduling"); one worker
+    for all of them stays, as devices that must answer in time. Every other slow test goes by file, so that a
+    module's expensive fixtures (a trained checkpoint) are built once."""
     for item in items:
         if item.get_closest_marker("slow") and not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(item.path.name))
