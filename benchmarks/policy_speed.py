@@ -115,8 +115,10 @@ def autocast(device: str, amp: bool):
     return torch.autocast(device_type=torch.device(device).type) if amp else nullcontext()
 
 
-def training_step(policy, data, amp: bool = False) -> Callable[[], None]:
-    optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-4)
+def training_step(policy, data, amp: bool = False, optimizer: torch.optim.Optimizer | None = None
+                  ) -> Callable[[], None]:
+    """One forward, backward and optimizer step (by default plain Adam, the same for every policy compared)."""
+    optimizer = optimizer or torch.optim.Adam(policy.get_optim_params(), lr=1e-4)
     policy.train()
 
     def step():

@@ -108,8 +108,10 @@ class VGDPConfig(PreTrainedConfig):
         diffusion_step_embed_dim: Width of the diffusion-step embedding.
         use_film_scale_modulation: FiLM with scale and bias (True) or bias only.
         gradient_checkpointing: Checkpoint the UNet's residual blocks to save memory.
-        compile_model: ``torch.compile`` the UNet and the image / point encoders (of the trained and the EMA model),
-            in place, so checkpoint keys do not change (LeRobot's diffusion policy compiles its UNet the same way).
+        compile_model: ``torch.compile`` the diffusion UNet (of the trained and the EMA model) in place, so
+            checkpoint keys do not change, as LeRobot's diffusion policy compiles its UNet. The ResNet and point
+            encoders stay eager: compiled, each made the cpu preset's training step slower on this project's
+            2-core CPU, while the UNet alone made it faster (``benchmarks/cpu_compute.py``).
         compile_mode: ``torch.compile`` mode ("reduce-overhead" suits the small repeated denoising calls).
         num_train_timesteps: DDPM training steps.
         prediction_type: What the UNet regresses: "epsilon" (the noise; the paper and Diffusion Policy) or

@@ -49,8 +49,9 @@ class ResNetImageEncoder(nn.Module):
         return self.backbone(self.cropped(images))
 
     def cropped(self, images: Tensor) -> Tensor:
-        """The random (training) or centre (eval) crop. Kept apart from ``backbone``, which ``compile_model``
-        compiles: the random crop's offsets are drawn on the host (torchvision's ``.item()``), a graph break."""
+        """The random (training) or centre (eval) crop. Kept apart from ``backbone`` so that the backbone can be
+        compiled alone: the random crop's offsets are drawn on the host (torchvision's ``.item()``), a graph
+        break."""
         if self.crop is None:
             return images
         return self.random_crop(images) if self.training else self.center_crop(images)

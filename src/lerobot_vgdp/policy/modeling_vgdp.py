@@ -26,7 +26,6 @@ from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
 from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.diffusion_head import DiffusionHead
-from lerobot_vgdp.policy.encoders import DP3PointEncoder, ResNetImageEncoder
 from lerobot_vgdp.policy.fusion import sample_modality_dropout
 from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
@@ -65,18 +64,6 @@ class VGDPModel(nn.Module):
         self.observation_encoder: ObservationEncoder = config.encoder_class(config)
         self.head = DiffusionHead(config, global_cond_dim=self.observation_encoder.feature_dim * config.n_obs_steps)
 
-    def compile_heavy_modules(self, mode: str) -> None:
-        """``torch.compile`` in place (``nn.Module.compile``: state-dict keys unchanged) the UNet, the ResNet
-        backbones (their crops stay eager) and the point encoders."""
-        modules = [self.head.unet]
-        for module in self.observation_encoder.modules():
-            if isinstance(module, ResNetImageEncoder):
-                modules.append(module.backbone)
-            elif isinstance(module, DP3PointEncoder):
-                modules.append(module)
-        for module in modules:
-            module.compile(mode=mode)
-
 
 # What the Hub accepts as a model id: `name` or `namespace/name` (anything else can only be a local path).
 HUB_REPO_ID = re.compile(r"[\w.-]+(/[\w.-]+)?")
@@ -97,7 +84,7 @@ class VGDPPolicy(PreTrainedPolicy):
         if config.compile_model:
             for model in (self.model, self.ema_model):
                 if model is not None:
-                    model.compile_heavy_modules(config.compile_mode)
+                    model.head.unet.compile(mode=config.compile_mode)
         self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self.training_randomness = TrainingRandomness()
         self._reported_missing: set[str] = set()
