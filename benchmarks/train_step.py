@@ -137,8 +137,10 @@ def main(argv: list[str] | None = None) -> None:
               f"ratio {before['total_s'] / after['total_s']:.2f}x")
         if "after, compiled" in measured:
             compiled = measured["after, compiled"]
+            compiled_gap = max(abs(a - b) for a, b in zip(losses["after"], losses["after, compiled"], strict=True))
             print(f"      compiled: data_s {compiled['data_s']:.3f}, updt_s {compiled['updt_s']:.3f}, total "
-                  f"{compiled['total_s']:.3f} s/step, ratio to eager {after['total_s'] / compiled['total_s']:.2f}x")
+                  f"{compiled['total_s']:.3f} s/step, ratio to eager {after['total_s'] / compiled['total_s']:.2f}x, "
+                  f"largest loss difference to eager {compiled_gap:.3f}")
         gap = max(abs(a - b) for a, b in zip(losses["before"], losses["after"], strict=True))
         print(f"      loss per step, same seed: before {losses['before'][:8]}...; after {losses['after'][:8]}...; "
               f"largest difference {gap:.3f} over {len(losses['after'])} steps")
