@@ -110,8 +110,9 @@ class VGDPConfig(PreTrainedConfig):
         gradient_checkpointing: Checkpoint the UNet's residual blocks to save memory.
         compile_model: ``torch.compile`` the diffusion UNet (of the trained and the EMA model) in place, so
             checkpoint keys do not change, as LeRobot's diffusion policy compiles its UNet. The ResNet and point
-            encoders stay eager: compiled, each made the cpu preset's training step slower on this project's
-            2-core CPU, while the UNet alone made it faster (``benchmarks/cpu_compute.py``).
+            encoders stay eager: compiled, each made the cpu preset's training step slower on a 2-core CPU
+            (``benchmarks/results/cpu_compute.txt``), while the compiled UNet made VGDP's ``lerobot-train`` step
+            1.09× faster there (``benchmarks/results/train_step_cpu_compile.txt``).
         compile_mode: ``torch.compile`` mode ("reduce-overhead" suits the small repeated denoising calls).
         num_train_timesteps: DDPM training steps.
         prediction_type: What the UNet regresses: "epsilon" (the noise; the paper and Diffusion Policy) or

@@ -49,9 +49,8 @@ class ResNetImageEncoder(nn.Module):
         return self.backbone(self.cropped(images))
 
     def cropped(self, images: Tensor) -> Tensor:
-        """The random (training) or centre (eval) crop. Kept apart from ``backbone`` so that the backbone can be
-        compiled alone: the random crop's offsets are drawn on the host (torchvision's ``.item()``), a graph
-        break."""
+        """The random (training) or centre (eval) crop, outside ``backbone``: the random crop's offsets are drawn
+        on the host (torchvision's ``.item()``), which would break a compiled backbone's graph."""
         if self.crop is None:
             return images
         return self.random_crop(images) if self.training else self.center_crop(images)
