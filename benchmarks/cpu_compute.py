@@ -77,7 +77,7 @@ def operator_shares(args) -> dict[str, float]:
 
 
 def heavy_modules(policy: VGDPPolicy) -> dict[str, list[torch.nn.Module]]:
-    """The modules worth compiling, by kind: the UNet, the ResNet backbones, the point encoders."""
+    """What a compile could target, by kind: the UNet, the ResNet backbones, the point encoders."""
     modules: dict[str, list[torch.nn.Module]] = {"unet": [policy.model.head.unet], "resnet": [], "point": []}
     for module in policy.model.observation_encoder.modules():
         if isinstance(module, ResNetImageEncoder):
