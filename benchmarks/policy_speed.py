@@ -118,7 +118,8 @@ def autocast(device: str, amp: bool):
 def training_step(policy, data, amp: bool = False, optimizer: torch.optim.Optimizer | None = None
                   ) -> Callable[[], None]:
     """One forward, backward and optimizer step (by default plain Adam, the same for every policy compared)."""
-    optimizer = optimizer or torch.optim.Adam(policy.get_optim_params(), lr=1e-4)
+    if optimizer is None:
+        optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-4)
     policy.train()
 
     def step():

@@ -104,6 +104,11 @@ def summary(rows: list[dict], skip: int) -> dict[str, float]:
     return {"data_s": data, "updt_s": update, "total_s": data + update}
 
 
+def largest_difference(losses: list[float], others: list[float]) -> float:
+    """The largest per-step gap between two runs' losses (same seed, same samples)."""
+    return max(abs(a - b) for a, b in zip(losses, others, strict=True))
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     preset = load_preset(args.preset)
@@ -137,11 +142,11 @@ def main(argv: list[str] | None = None) -> None:
               f"ratio {before['total_s'] / after['total_s']:.2f}x")
         if "after, compiled" in measured:
             compiled = measured["after, compiled"]
-            compiled_gap = max(abs(a - b) for a, b in zip(losses["after"], losses["after, compiled"], strict=True))
+            compiled_gap = largest_difference(losses["after"], losses["after, compiled"])
             print(f"      compiled: data_s {compiled['data_s']:.3f}, updt_s {compiled['updt_s']:.3f}, total "
                   f"{compiled['total_s']:.3f} s/step, ratio to eager {after['total_s'] / compiled['total_s']:.2f}x, "
                   f"largest loss difference to eager {compiled_gap:.3f}")
-        gap = max(abs(a - b) for a, b in zip(losses["before"], losses["after"], strict=True))
+        gap = largest_difference(losses["before"], losses["after"])
         print(f"      loss per step, same seed: before {losses['before'][:8]}...; after {losses['after'][:8]}...; "
               f"largest difference {gap:.3f} over {len(losses['after'])} steps")
     (args.work_dir / "results.json").write_text(json.dumps(results, indent=2))
