@@ -95,17 +95,21 @@ def _action(vector) -> dict[str, float]:
     return dict(zip(MOTOR_NAMES, map(float, vector), strict=True))
 
 
-def _wait_until_still(sim: SimulatedFranka, timeout_s: float = 5.0) -> np.ndarray:
-    """The joint positions once the arm has not moved for 0.3 s (a jerk-limited start is slow to show)."""
+def _wait_until_still(sim: SimulatedFranka, timeout_s: float = 5.0, moved_from: np.ndarray | None = None) -> np.ndarray:
+    """The joint positions once the arm has not moved for 0.3 s (a jerk-limited start is slow to show).
+
+    With ``moved_from``, only once it has also left that pose: on a loaded machine the simulated arm may not
+    have started within 0.3 s of the command.
+    """
     previous, still_since, deadline = sim.joint_positions, time.monotonic(), time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         time.sleep(0.05)
         current = sim.joint_positions
         if np.abs(current - previous).max() > 2e-4:
             previous, still_since = current, time.monotonic()
-        elif time.monotonic() - still_since > 0.3:
+        elif time.monotonic() - still_since > 0.3 and (moved_from is None or np.abs(current - moved_from).max() > 2e-4):
             return current
-    raise AssertionError(f"the arm still moves after {timeout_s} s")
+    raise AssertionError(f"the arm still moves (or never left {moved_from}) after {timeout_s} s")
 
 
 def test_first_move_ramps_and_targets_are_clamped(sim, connect):
@@ -115,7 +119,7 @@ def test_first_move_ramps_and_targets_are_clamped(sim, connect):
     sent = robot.send_action(_action(np.append(HOME_QPOS + 0.3, 0.5)))
     np.testing.assert_allclose(list(sent.values())[:7], HOME_QPOS + 0.05, atol=1e-3)
     assert sent["gripper.pos"] == GRIPPER_MAX_WIDTH
-    reached = _wait_until_still(sim)
+    reached = _wait_until_still(sim, timeout_s=20.0, moved_from=HOME_QPOS)
     np.testing.assert_allclose(reached, HOME_QPOS + 0.05, atol=0.01)  # the arm went there, and no further
     robot.disconnect()
 

@@ -30,6 +30,9 @@ pytestmark = [pytest.mark.timeout(90, method="thread"), pytest.mark.xdist_group(
 FPS = 30
 PERIOD_S = 1 / FPS
 OBJECT_WIDTH = 0.03
+# The gripper tests hold the arm still, and on a loaded machine franky's planner now and then fails to plan that
+# (Ruckig error -111, raised as a motion error): they go on from it, as it is not what they test.
+ARM_ERRORS_GO_ON = {"on_motion_error": "recover"}
 
 
 def _step(robot: Franka, joints: np.ndarray, width: float) -> float:
@@ -40,11 +43,20 @@ def _step(robot: Franka, joints: np.ndarray, width: float) -> float:
     return time.perf_counter() - start
 
 
-def _run_loop(robot: Franka, seconds: float, width_at, joints_at=lambda t: HOME_QPOS) -> list[float]:
+def _run_loop(robot: Franka, seconds: float, width_at, joints_at=lambda t: HOME_QPOS, until=None) -> list[float]:
+    """Steps at 30 Hz for ``seconds``; with ``until``, only until it holds, and fails if it never does.
+
+    Whatever the simulated hardware must reach is awaited with ``until`` and a generous ``seconds``: on a loaded
+    machine (a torch test on the other xdist worker) the simulator runs slower than the wall clock.
+    """
     durations, start = [], time.monotonic()
     while (elapsed := time.monotonic() - start) < seconds:
+        if until is not None and until():
+            return durations
         durations.append(_step(robot, joints_at(elapsed), width_at(elapsed)))
         time.sleep(max(0.0, PERIOD_S - durations[-1]))
+    if until is not None:
+        raise AssertionError(f"not reached within {seconds} s of the control loop: {until.__doc__ or until}")
     return durations
 
 
@@ -86,11 +98,17 @@ def test_a_gripper_command_never_delays_a_30_hz_step(sim, connect):
 
 
 def test_closing_grasps_with_the_force_limit_and_opening_moves(sim, connect):
-    robot = connect(gripper_force_n=35.0)
+    robot = connect(gripper_force_n=35.0, **ARM_ERRORS_GO_ON)
     sim.place_object(OBJECT_WIDTH)
-    durations = _run_loop(robot, 1.5, lambda t: 0.0)  # trigger squeezed: fingers close on the object
+
+    def closed_on_the_object():
+        """the fingers closed on the object"""
+        return robot.get_observation()["gripper.pos"] == pytest.approx(OBJECT_WIDTH, abs=0.002)
+
+    durations = _run_loop(robot, 15.0, lambda t: 0.0, until=closed_on_the_object)  # trigger squeezed
     assert sim.gripper_commands[-1] == ("grasp", 0.0, 0.05, 35.0, 0.005, GRIPPER_MAX_WIDTH)
-    assert robot.get_observation()["gripper.pos"] == pytest.approx(OBJECT_WIDTH, abs=0.002)
+    durations += _run_loop(robot, 0.5, lambda t: 0.0)  # held squeezed: the grasp stays on the object
+    assert closed_on_the_object()
     sim.remove_object()
     durations += _run_loop(robot, 1.5, lambda t: GRIPPER_MAX_WIDTH)  # released: the hand opens
     assert sim.gripper_commands[-1] == ("move", GRIPPER_MAX_WIDTH, 0.05)
@@ -101,7 +119,7 @@ def test_closing_grasps_with_the_force_limit_and_opening_moves(sim, connect):
 
 def test_a_running_grasp_gives_way_to_an_opening_target(sim, connect):
     # At 5 mm/s a full grasp takes 16 s; releasing the trigger after 0.5 s must stop it and open the hand now.
-    robot = connect(gripper_speed=0.005)
+    robot = connect(gripper_speed=0.005, **ARM_ERRORS_GO_ON)
     durations = _run_loop(robot, 0.5, lambda t: 0.0)
     closed_to = sim.finger_width
     assert closed_to < GRIPPER_MAX_WIDTH - 0.001, "the grasp did not start"
@@ -113,7 +131,7 @@ def test_a_running_grasp_gives_way_to_an_opening_target(sim, connect):
 
 
 def test_a_gripper_command_that_runs_too_long_is_stopped_once(sim, connect, caplog):
-    robot = connect(gripper_speed=0.005, gripper_command_timeout_s=0.4)
+    robot = connect(gripper_speed=0.005, gripper_command_timeout_s=0.4, **ARM_ERRORS_GO_ON)
     _run_loop(robot, 1.5, lambda t: 0.0)
     warnings = [r.getMessage() for r in caplog.records if "still running after 0.4 s" in r.getMessage()]
     assert len(warnings) == 1, warnings  # stopped, and not sent again for the same target
@@ -126,10 +144,10 @@ def test_a_gripper_command_that_runs_too_long_is_stopped_once(sim, connect, capl
 
 def test_gripper_errors_are_reported_not_dropped(sim, connect, caplog):
     # With a narrow outer epsilon, a grasp that stops on the object fails (libfranka: "Command failed!").
-    robot = connect(gripper_epsilon_outer_m=0.005)
+    robot = connect(gripper_epsilon_outer_m=0.005, **ARM_ERRORS_GO_ON)
     sim.place_object(OBJECT_WIDTH)
     with pytest.raises(GripperError, match=r"grasp\(0.0000 m\) failed: libfranka gripper: Command failed"):
-        _run_loop(robot, 3.0, lambda t: 0.0)
+        _run_loop(robot, 20.0, lambda t: 0.0)  # the error ends the loop; 20 s is for a loaded machine
     assert [r for r in caplog.records if r.levelno == logging.ERROR and "Command failed" in r.getMessage()]
     robot.disconnect()
 
@@ -169,15 +187,46 @@ def test_a_reflex_met_while_holding_stops_the_session_at_the_next_step(sim, conn
     robot.disconnect()
 
 
+def test_a_hold_that_does_not_end_in_time_is_reported_and_stops_the_session(sim, connect, caplog, monkeypatch):
+    # A control loop that never ends the stop motion must not hang LeRobot's loop: here any stop is "too slow".
+    from lerobot_vgdp.robots.franka import franky_backend
+
+    monkeypatch.setattr(franky_backend, "HOLD_TIMEOUT_S", 1e-4)
+    robot = connect()
+    _step(robot, HOME_QPOS + np.array([0.2, 0, 0, 0, 0, 0, 0]), GRIPPER_MAX_WIDTH)
+    robot.hold()  # returns
+    assert [r for r in caplog.records if r.levelno >= logging.ERROR and "had not ended" in r.getMessage()]
+    with pytest.raises(FrankaMotionError, match=r"had not ended 0.0001 s after it started, met while holding"):
+        _step(robot, HOME_QPOS, GRIPPER_MAX_WIDTH)
+
+
 def test_on_motion_error_recover_logs_once_and_goes_on(sim, connect, caplog):
     robot = connect(on_motion_error="recover")
     _ramp_and_reflex(sim, robot)
     target = HOME_QPOS + np.array([0.15, 0, 0, 0, 0, 0, 0])
-    _run_loop(robot, 2.5, lambda t: GRIPPER_MAX_WIDTH, joints_at=lambda t: target)
+
+    def went_on():
+        """the arm went on towards its target after the recovery"""
+        return sim.joint_positions[0] > 0.1
+
+    _run_loop(robot, 20.0, lambda t: GRIPPER_MAX_WIDTH, joints_at=lambda t: target, until=went_on)
     reports = [r for r in caplog.records if r.levelno >= logging.ERROR]
     assert len(reports) == 1 and "aborted by reflex" in reports[0].getMessage()
-    assert sim.joint_positions[0] > 0.1, "the arm did not go on after the recovery"
     robot.disconnect()
+
+
+def test_a_planner_failure_is_reported_like_a_reflex_and_the_session_stops_cleanly(sim, connect, caplog):
+    # franky raises Ruckig's failure as a plain RuntimeError at the next move. A NaN target sent past
+    # Franka.send_action's checks (which refuse it) provokes one through the real franky and libfranka.
+    robot = connect()
+    robot.backend.command(np.append(np.full(7, np.nan), GRIPPER_MAX_WIDTH))
+    arm = robot.backend._robot
+    _wait_for(lambda: not arm.is_in_control, what="franky to end the motion")
+    with pytest.raises(FrankaMotionError, match=r"Motion planner failed with error code.*this session stops"):
+        _step(robot, HOME_QPOS, GRIPPER_MAX_WIDTH)
+    _step(robot, HOME_QPOS + np.array([0.05, 0, 0, 0, 0, 0, 0]), GRIPPER_MAX_WIDTH)  # raised once: it moves again
+    robot.disconnect()
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR], [r.getMessage() for r in caplog.records]
 
 
 def test_disconnect_after_an_unreported_error_returns_and_reports_it(sim, connect, caplog):

@@ -9,14 +9,16 @@ top of our own clamps.
 
 What franky leaves to the caller, and how it is handled here:
 
-- **Motion errors.** An asynchronous motion's error (a reflex after a collision, a limit violation) is raised
-  by franky at the next ``move`` or ``join_motion``, i.e. at the next step. It is caught there, the controller
-  is brought out of the error state with franky's ``recover_from_errors`` (automatic error recovery), and the
-  original error is reported once: raised as :class:`FrankaMotionError` (``on_motion_error=stop``) or logged
-  (``recover``). Holding the arm is where a motion error that no step has met yet surfaces (franky raises it
-  at the stop motion's ``move``, before starting it): it is logged and recovered from there, and holding
-  never raises; with ``on_motion_error=stop`` the next step then raises it, so a hold between steps (LeRobot
-  0.7's rollout holds while the policy computes) cannot let the session go on past a reflex.
+- **Motion errors.** An asynchronous motion's error (a reflex after a collision, a limit violation, a trajectory its
+  Ruckig planner could not compute) is raised by franky at the next ``move`` or ``join_motion``, i.e. at the next
+  step. The planner's failure has no Python binding in franky 2.0 and reaches Python as a ``RuntimeError`` ("Motion
+  planner failed with error code ..."), so a ``RuntimeError`` from ``move`` counts as a motion error. It is caught
+  there, the controller is brought out of the error state with franky's ``recover_from_errors`` (automatic error
+  recovery), and the original error is reported once: raised as :class:`FrankaMotionError`
+  (``on_motion_error=stop``) or logged (``recover``). Holding the arm is where a motion error that no step has met
+  yet surfaces (franky raises it at the stop motion's ``move``, before starting it): it is logged and recovered from
+  there, and holding never raises; with ``on_motion_error=stop`` the next step then raises it, so a hold between
+  steps (LeRobot 0.7's rollout holds while the policy computes) cannot let the session go on past a reflex.
 - **The gripper** runs off the control loop (:mod:`.franky_gripper`): a width target never blocks a step.
 - **Scheduling.** franky's ``Robot`` raises the thread that constructs it to ``SCHED_FIFO`` priority 99 wherever the
   process may (root, or an rtprio limit), even with ``RealtimeConfig.Ignore``, and franky's control thread, started
@@ -41,6 +43,9 @@ logger = logging.getLogger(__name__)
 INSTALL_HINT = "pip install 'lerobot_policy_vgdp[real]'  (installs franky-control and pyrealsense2)"
 # After an automatic error recovery the state can lag by a packet; look again this long before giving up.
 RECOVERY_SETTLE_S = 0.05
+# A stop takes well under a second even at a low relative_dynamics_factor; a hold still braking after this long
+# is a control loop that hangs (seen with franky-sim on a loaded machine), and a hold must return.
+HOLD_TIMEOUT_S = 5.0
 MANUAL_RECOVERY_HINT = (
     "Automatic error recovery failed: the robot needs you. If the user stop (enabling device) is pressed, release "
     "it; if a joint is at its limit, guide the arm back by hand (Desk: Programming mode, press the guiding "
@@ -131,18 +136,20 @@ class FrankyBackend:
         self._gripper.request(float(targets[7]))
         try:
             self._robot.move(self._franky.JointMotion(targets[:7].tolist()), asynchronous=True)
-        except self._franky.Exception as error:
+        except (self._franky.Exception, RuntimeError) as error:  # module docstring, "Motion errors"
             self._handle_motion_error(error)
         self._gripper.raise_if_failed()
 
     def hold(self) -> None:
-        """Brakes the arm to a stop (franky's ``JointStopMotion``) and waits until it stands. Never raises: an
-        error that surfaces here is reported and recovered from instead."""
+        """Brakes the arm to a stop (franky's ``JointStopMotion``) and waits until it stands, at most
+        ``HOLD_TIMEOUT_S``. Never raises: an error that surfaces here, or the timeout, is reported and recovered from
+        instead (and raised at the next step with ``on_motion_error=stop``)."""
         if self._robot is None:
             return
         try:
             self._robot.move(self._franky.JointStopMotion(), asynchronous=True)
-            self._robot.join_motion()
+            if not self._robot.join_motion(HOLD_TIMEOUT_S):
+                raise TimeoutError(f"the stop motion had not ended {HOLD_TIMEOUT_S} s after it started")
         except Exception as error:  # franky's motion errors, or a lost connection (the controller stops then)
             logger.error(f"Franka: {error} (last motion errors: {self._last_motion_errors()})")
             try:
