@@ -96,6 +96,18 @@ def test_report_tables_gap_and_dispersion_from_eval_info_files(tmp_path):
     assert json.loads(json.dumps(report))["policies"]["vgdp"]["splits"]["iid"]["level_mean"] == {"0": 60.0, "1": 40.0}
 
 
+def test_a_policy_never_measured_on_a_task_has_no_row_in_that_tasks_table(tmp_path):
+    runs = tmp_path / "runs"
+    write_eval_info(runs, "vgdp", "close_box", 0, "iid", 80)
+    write_eval_info(runs, "vgdp", "stack_cube", 0, "iid", 40)
+    write_eval_info(runs, "dp3", "close_box", 0, "iid", 60)
+    markdown = report_markdown(build_report(load_results(runs)))
+    table_of = {task: markdown.split(f"#### {task}: success")[1].split("\n#")[0]
+                for task in ("close_box", "stack_cube")}
+    assert "| dp3 | — | 60 (31–83) |" in table_of["close_box"] and "| vgdp |" in table_of["close_box"]
+    assert "| vgdp | — | 40 (17–69) |" in table_of["stack_cube"] and "| dp3 |" not in table_of["stack_cube"]
+
+
 @pytest.fixture
 def fake_eval(tmp_path):
     """(eval command prefix, launches log, success table path, checkpoint folder of policy 'a')."""

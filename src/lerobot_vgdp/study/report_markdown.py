@@ -28,11 +28,15 @@ def _paper_rows(report: dict) -> dict[str, str]:
 
 
 def table_v(report: dict, task: str) -> list[str]:
-    """Success (%) with 95 % intervals per policy × level × split of one task, and the mean IID−OOD gap."""
+    """Success (%) with 95 % intervals per policy × level × split of one task, and the mean IID−OOD gap; a policy
+    with no cell of this task (a variant the study runs on another task only) has no row."""
     columns = [(level, split) for level in report["levels"] for split in report["splits"]]
     cells, rows_of = _cells_by_key(report), _paper_rows(report)
+    measured = {policy for policy, cell_task, *_ in cells if cell_task == task}
     rows = []
     for policy, entry in report["policies"].items():
+        if policy not in measured:
+            continue
         gap = entry.get("iid_ood_gap", {}).get("per_cell", {}).get(task, {})
         gaps = [value for value in gap.values() if value is not None]
         rows.append([
