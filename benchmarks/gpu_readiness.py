@@ -7,7 +7,7 @@
    ``updt_s`` (medians after the first steps).
 
     .venv/bin/python benchmarks/gpu_readiness.py --device cuda | tee benchmarks/results/gpu_readiness.txt
-    .venv/bin/python benchmarks/gpu_readiness.py --tiny      # the same path on a CPU in about a minute (tested)
+    .venv/bin/python benchmarks/gpu_readiness.py --tiny      # the same path on a CPU in about 4 minutes (tested)
 """
 
 import argparse
