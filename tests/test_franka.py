@@ -55,8 +55,9 @@ class FakeFrankyRobot:
     def move(self, motion, asynchronous=False):
         self.motions.append(motion)
 
-    def join_motion(self):
+    def join_motion(self, timeout=None):  # franky's signature: True when the motion ended within the timeout
         self.joined += 1
+        return True
 
 
 class FakeGripper:
