@@ -19,6 +19,9 @@ DEPTH_KEY = f"{RGB_KEY}{DEPTH_SUFFIX}"
 MIN_DEPTH_M = 0.05
 MAX_DEPTH_M = 3.0
 
+# The paper's whole-modality dropout rate (§III-B): the policy's default, and what the study calls its VGDP row.
+MODALITY_DROPOUT_P = 0.2
+
 # The benchmark's tasks (``sim/tasks.py`` defines each), randomization levels (L0 fixed, L1 appearance and table
 # pose, L2 also the camera) and scene splits.
 TASK_NAMES = ("close_box", "stack_cube", "insert_peg", "pick_place_butter", "pick_place_tomato", "pick_place_soup",

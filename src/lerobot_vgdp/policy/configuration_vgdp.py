@@ -8,7 +8,7 @@ from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
 
-from lerobot_vgdp.constants import DEPTH_SUFFIX, MAX_DEPTH_M, MIN_DEPTH_M, check_choice
+from lerobot_vgdp.constants import DEPTH_SUFFIX, MAX_DEPTH_M, MIN_DEPTH_M, MODALITY_DROPOUT_P, check_choice
 from lerobot_vgdp.geometry.camera import (
     CameraIntrinsics,
     MissingCameraParamsError,
@@ -78,6 +78,10 @@ class VGDPConfig(PreTrainedConfig):
         fusion_dim: Width of the shared space the branches are projected into.
         fusion_num_heads: Attention heads of the cross-attention layer.
         fusion_dropout: Element-wise dropout on the fused feature.
+        fusion_output_norm: A LayerNorm on the fused feature before the state joins it. Off (the paper, which
+            has none): the fused feature enters the head at its own scale, about ten times the state's (the
+            study report's "condition scale" table). On is a deviation from the paper, for the controlled runs
+            of the cpu_colour_controls study preset.
         image_key: RGB camera key. None: the dataset's only non-depth camera.
         depth_key: Depth key of the same camera. None: `<image_key>_depth`, or the dataset's depth map.
         crop_ratio: Random crop (train) / centre crop (eval) of the RGB(-D) image, as a fraction of its size.
@@ -142,12 +146,13 @@ class VGDPConfig(PreTrainedConfig):
     encoder: str = "vgdp"
     fusion: str = "cross_attention"
     modality_dropout: bool = True
-    modality_dropout_p: float = 0.2
+    modality_dropout_p: float = MODALITY_DROPOUT_P
     state_dropout_p: float = 0.0
     fusion_residual: bool = True
     fusion_dim: int = 256
     fusion_num_heads: int = 4
     fusion_dropout: float = 0.1
+    fusion_output_norm: bool = False
 
     image_key: str | None = None
     depth_key: str | None = None
@@ -229,6 +234,11 @@ class VGDPConfig(PreTrainedConfig):
             )
         if self.fusion_dim % self.fusion_num_heads != 0:
             raise ValueError(f"`fusion_dim` ({self.fusion_dim}) must be divisible by `fusion_num_heads`.")
+        if self.fusion_output_norm and (self.encoder != "vgdp" or self.fusion == "early"):
+            raise ValueError(
+                "`fusion_output_norm` normalizes the fused RGB + geometry feature of encoder='vgdp' with "
+                f"fusion='cross_attention' or 'concat'; got encoder={self.encoder!r}, fusion={self.fusion!r}."
+            )
 
     # ------------------------------------------------------------------ modalities
     @property

@@ -14,6 +14,8 @@ Choices the paper leaves open, and what is done here:
   other's 2 tokens. The paper's "light" layer is one `nn.MultiheadAttention` per direction, pre-LayerNorm.
 - **Residuals.** token + attention(token, other); with `residual=False` the attention output replaces it.
 - **Element-wise dropout** is applied to the concatenated fused tokens, before the state feature joins.
+- **No normalization of the fused feature** (the paper names none). ``output_norm=True`` adds a LayerNorm over
+  the concatenated tokens, before the element-wise dropout: a deviation, for controlled runs only.
 - **Early fusion** ("attention → early fusion"): the projected RGB feature is tiled onto every point and
   concatenated with its coordinates before the DP3 point MLP, so one stream carries both modalities. Only
   the RGB input can be dropped there (the geometry stream is the carrier).
@@ -48,6 +50,7 @@ class ComplementarityAwareFusion(nn.Module):
         residual: Residual connections around the cross-attention.
         num_heads: Attention heads.
         dropout: Element-wise dropout on the fused feature.
+        output_norm: A LayerNorm on the fused feature (not in the paper).
     """
 
     def __init__(
@@ -59,6 +62,7 @@ class ComplementarityAwareFusion(nn.Module):
         residual: bool,
         num_heads: int,
         dropout: float,
+        output_norm: bool = False,
     ):
         super().__init__()
         self.project_rgb = nn.Linear(rgb_dim, shared_dim)
@@ -74,6 +78,7 @@ class ComplementarityAwareFusion(nn.Module):
             self.norm_geometry = nn.LayerNorm(shared_dim)
             self.rgb_attends_geometry = nn.MultiheadAttention(shared_dim, num_heads, batch_first=True)
             self.geometry_attends_rgb = nn.MultiheadAttention(shared_dim, num_heads, batch_first=True)
+        self.output_norm = nn.LayerNorm(2 * shared_dim) if output_norm else nn.Identity()
         self.element_dropout = nn.Dropout(dropout)
         self.feature_dim = 2 * shared_dim
 
@@ -87,7 +92,7 @@ class ComplementarityAwareFusion(nn.Module):
             geometry_update = self.geometry_attends_rgb(geometry_n, rgb_n, rgb_n, need_weights=False)[0]
             rgb = rgb + rgb_update if self.residual else rgb_update
             geometry = geometry + geometry_update if self.residual else geometry_update
-        return self.element_dropout(torch.cat([rgb, geometry], dim=-1))
+        return self.element_dropout(self.output_norm(torch.cat([rgb, geometry], dim=-1)))
 
 
 class EarlyFusion(nn.Module):

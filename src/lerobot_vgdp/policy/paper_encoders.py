@@ -46,13 +46,15 @@ class FusedEncoder(ObservationEncoder):
             residual=config.fusion_residual,
             num_heads=config.fusion_num_heads,
             dropout=config.fusion_dropout,
+            output_norm=config.fusion_output_norm,
         )
         self.modality_dim = self.fusion.feature_dim
 
     @classmethod
     def describe(cls, config) -> str:
+        norm = ", LayerNorm on the fused feature" if config.fusion_output_norm else ""
         return (f"VGDP (RGB + point cloud, fusion={config.fusion}, modality dropout {_dropout_text(config)}, "
-                f"residual {'on' if config.fusion_residual else 'off'})")
+                f"residual {'on' if config.fusion_residual else 'off'}{norm})")
 
     def encode_modalities(self, batch: dict[str, Tensor], absent: dict[str, Tensor]) -> dict[str, Tensor]:
         return {"rgb": self.encode_images(batch[self.config.rgb_key], absent.get("rgb")),

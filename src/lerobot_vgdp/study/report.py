@@ -27,7 +27,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from lerobot_vgdp.constants import SPLITS, TASK_NAMES
+from lerobot_vgdp.constants import MODALITY_DROPOUT_P, SPLITS, TASK_NAMES
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically, write_json_atomically
 from lerobot_vgdp.study.comparisons import pairwise_tests, pool_seeds
 from lerobot_vgdp.study.figures import write_plots
@@ -139,13 +139,16 @@ def paper_row(train_config: dict | None) -> str | None:
     """The row of the paper's Table V a training config is (None for variants outside that table)."""
     policy = (train_config or {}).get("policy") or {}
     encoder = policy.get("encoder", "vgdp")
-    if policy.get("state_dropout_p", 0.0) > 0:
-        return None  # the paper never drops the state
+    if policy.get("state_dropout_p", 0.0) > 0 or policy.get("fusion_output_norm", False):
+        return None  # the paper never drops the state, nor normalizes the fused feature
     if encoder != "vgdp":
         return {"rgb": "DP (RGB-only)", "pointcloud": "DP3 (PC-only)"}.get(encoder)
+    dropout = policy.get("modality_dropout", True)
+    if dropout and policy.get("modality_dropout_p", MODALITY_DROPOUT_P) != MODALITY_DROPOUT_P:
+        return None  # the paper drops at 0.2 wherever it drops
     if policy.get("fusion", "cross_attention") != "cross_attention":
         return {"concat": "attention→concat", "early": "attention→early fusion"}.get(policy["fusion"])
-    if not policy.get("modality_dropout", True):
+    if not dropout:
         return "w/o Dropout"
     return "VGDP" if policy.get("fusion_residual", True) else "w/o Residual"
 
