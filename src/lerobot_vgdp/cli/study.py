@@ -29,6 +29,7 @@ import shlex
 from pathlib import Path
 
 from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
+from lerobot_vgdp.study.baseline import load_baseline
 from lerobot_vgdp.study.checkpoint_study import StudyCellError, StudyConfig, run_study
 from lerobot_vgdp.study.layout import RUNS_DIR, STUDY_FILE
 from lerobot_vgdp.study.preset import PresetError, StudyPreset, load_preset
@@ -142,9 +143,16 @@ def _update_page(page: Path, report: dict, output_dir: Path, preset: StudyPreset
 
 
 def _report(output_dir: Path, readme: Path | None = None, preset: StudyPreset | None = None) -> None:
-    """Rebuilds the report of every finished cell under ``output_dir/runs``, prints it, and updates ``readme``."""
-    runs = load_runs(output_dir / RUNS_DIR)
-    report = build_report(load_results(output_dir / RUNS_DIR), runs)
+    """Rebuilds the report of every finished cell under ``output_dir/runs`` (and of the preset's baseline), prints it,
+    and updates ``readme``."""
+    try:
+        baseline_results, baseline_runs = load_baseline(preset, output_dir) if preset else ([], [])
+    except ValueError as error:
+        raise SystemExit(str(error)) from error
+    runs = [*load_runs(output_dir / RUNS_DIR), *baseline_runs]
+    report = build_report([*load_results(output_dir / RUNS_DIR), *baseline_results], runs)
+    if baseline_runs or baseline_results:
+        report["baseline"] = {"preset": preset.baseline.preset, "policies": list(preset.baseline.policies)}
     report["code_marks"] = code_marks(report["runs"])
     written = write_report(output_dir, report, runs)
     print(report_markdown(report))

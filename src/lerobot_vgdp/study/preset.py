@@ -25,6 +25,10 @@ and takes the preset's value for what it leaves out. Without it the grid is the 
 ``"steps"`` trains its runs for that many steps instead of ``train.steps`` (a task that does not learn in the
 shared budget gets more for every policy alike); a run that two entries give different step counts is an error.
 
+An optional ``"baseline": {"preset": "<other>", "policies": [...]}`` reports those variants' cells of the other
+preset's results beside this preset's own, on the same protocol (``study/baseline.py``): controlled runs that
+change one thing from a policy already trained need not train it again.
+
 Every key is checked when the preset is loaded; an unknown or missing key is an error naming the key and the file.
 """
 
@@ -102,6 +106,19 @@ class CellSpec:
     steps: int | None = None
 
 
+@dataclass(frozen=True)
+class BaselineSpec:
+    """Cells of another preset's results reported beside this preset's own (``study/baseline.py``).
+
+    Args:
+        preset: The other preset's name; its results are read from ``results/<preset>`` beside this preset's.
+        policies: Its variants to report, on this preset's tasks, levels, depth noises and seeds.
+    """
+
+    preset: str
+    policies: tuple[str, ...]
+
+
 @dataclass(frozen=True, order=True)
 class Run:
     """One training of a study grid and what it is measured on (``steps``: None for the preset's ``train.steps``)."""
@@ -174,6 +191,8 @@ class StudyPreset:
         device: Torch device of training and evaluation.
         depth_noise: Depth-sensor error models (``--env.depth_noise``), one more axis of the grid.
         cells: Sub-grids whose union is the grid (see the module docstring); empty: the whole product.
+        baseline: Another preset's cells to report beside this one's (None: none). It trains nothing, so it is
+            not part of ``study.json``.
     """
 
     name: str
@@ -189,6 +208,7 @@ class StudyPreset:
     device: str = "cpu"
     depth_noise: tuple[str, ...] = ("none",)
     cells: tuple[CellSpec, ...] = ()
+    baseline: BaselineSpec | None = None
 
     def runs(self) -> list[Run]:
         """Every training of the study, in the order the study does them (each once)."""
@@ -216,6 +236,7 @@ class StudyPreset:
     def to_json(self) -> dict[str, Any]:
         """The resolved preset, recorded with the results (``study.json``) to detect a changed study."""
         content = asdict(self)
+        content.pop("baseline")  # what is reported beside the study, not what it trains
         content["policies"] = {  # the config's content, not its path: an edited config is a changed study
             name: {"config": spec.config.name, "config_content": json.loads(spec.config.read_text()),
                    "args": list(spec.args)}
@@ -277,7 +298,22 @@ def load_preset(name_or_path: str | Path) -> StudyPreset:
         depth_noise=_choices(raw, "depth_noise", DEPTH_NOISE_NAMES, where) if "depth_noise" in raw else ("none",),
     )
     cells = tuple(_cell(index, cell, preset, where) for index, cell in enumerate(raw.get("cells") or []))
-    return replace(preset, cells=cells)
+    baseline = _baseline(raw["baseline"], preset, f"{where}, section 'baseline'") if "baseline" in raw else None
+    return replace(preset, cells=cells, baseline=baseline)
+
+
+def _baseline(raw: Any, preset: StudyPreset, where: str) -> BaselineSpec:
+    _check_keys(raw, BaselineSpec, where)
+    name, policies = _typed(raw, "preset", str, where), _typed(raw, "policies", list, where)
+    if name == preset.name:
+        raise PresetError(f"{where}: 'preset' must name another preset than {name!r}.")
+    if not policies or not all(isinstance(p, str) for p in policies):
+        raise PresetError(f"{where}: 'policies' must list variant names of preset {name!r}, got {policies!r}.")
+    shared = sorted(set(policies) & set(preset.policies))
+    if shared:
+        raise PresetError(f"{where}: {shared} would name both this preset's variants and the baseline's; rename "
+                          "this preset's.")
+    return BaselineSpec(preset=name, policies=tuple(policies))
 
 
 def _cell(index: int, raw: Any, preset: StudyPreset, where: str) -> CellSpec:

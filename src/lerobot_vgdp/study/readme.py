@@ -18,6 +18,7 @@ from lerobot_vgdp.study.layout import EVAL_INFO, RUNS_DIR, cell_dir, policy_and_
 from lerobot_vgdp.study.paper_tables import cross_level_table, cross_task_table, noisy_depth_table
 from lerobot_vgdp.study.provenance import hardware_summary
 from lerobot_vgdp.study.report_markdown import (
+    baseline_lines,
     code_marks_lines,
     comparisons_table,
     condition_scale_table,
@@ -157,7 +158,7 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
     """The generated results section of a preset (with its markers), from a report of ``build_report``; ``pending``
     names the study's cells that have no result yet, ``page`` the file the section is written into."""
     lines = [begin_marker(preset), f"## {preset}", "", *_setup_lines(report, preset, output_dir, page),
-             *code_marks_lines(report)]
+             *baseline_lines(report), *code_marks_lines(report)]
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += [*cross_level_table(report), *noisy_depth_table(report), *vgdp_standing(report, pending)]

@@ -131,6 +131,16 @@ def code_marks_lines(report: dict) -> list[str]:
             *(f"- {key}: {'; '.join(reasons)}" for key, reasons in sorted(marks.items())), ""]
 
 
+def baseline_lines(report: dict) -> list[str]:
+    """Which policies are another preset's cells (``study/baseline.py``)."""
+    baseline = report.get("baseline")
+    if not baseline:
+        return []
+    return [f"**Baseline**: {', '.join(f'`{p}`' for p in baseline['policies'])} are cells of the "
+            f"`{baseline['preset']}` study (its results folder beside this one), on the same demonstrations, training "
+            "budget and seed, evaluation episodes and reliance diagnostic; they were not trained again.", ""]
+
+
 def comparisons_table(report: dict) -> list[str]:
     """Fisher's exact test for each pair of policies of a task × level × split (pooled seeds)."""
     tests = report.get("comparisons") or []
@@ -247,7 +257,7 @@ def report_markdown(report: dict) -> str:
     ]
     for task in report["tasks"]:
         lines += table_v(report, task)
-    lines += [*code_marks_lines(report), *seed_table(report), *comparisons_table(report)]
+    lines += [*baseline_lines(report), *code_marks_lines(report), *seed_table(report), *comparisons_table(report)]
     lines += ["## Summary (Table I)", "", *summary_table(report), *cross_task_table(report), *cross_level_table(report),
               *noisy_depth_table(report),
               *fig1_table(report), *reliance_table(report), *condition_scale_table(report),

@@ -1,0 +1,99 @@
+"""A preset's baseline: another preset's cells reported beside its own, refused on another protocol."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from lerobot_vgdp.cli.study import main
+from lerobot_vgdp.configs import PRESET_DIR
+from lerobot_vgdp.study.layout import cell_dir
+from lerobot_vgdp.study.preset import PresetError, load_preset
+
+PROTOCOL = {
+    "tasks": ["press_red_button"], "splits": ["iid", "ood"], "device": "cpu",
+    "demos": {"episodes": 40, "image_size": 64, "seed": 0},
+    "train": {"steps": 1500, "batch_size": 32, "seed": 1000, "args": ["--policy.num_points=512"]},
+    "eval": {"episodes": 50, "seed": 1000000},
+}
+VGDP = {"config": str(PRESET_DIR.parent / "vgdp_cpu.json")}
+
+
+def write_preset(folder: Path, name: str, **content) -> Path:
+    path = folder / f"{name}.json"
+    path.write_text(json.dumps({"name": name, **PROTOCOL, **content}))
+    return path
+
+
+def write_cell(results: Path, policy: str, level: int, split: str, successes: int) -> None:
+    folder = cell_dir(results / "runs", policy, "press_red_button", level, split)
+    folder.mkdir(parents=True)
+    (folder / "eval_info.json").write_text(json.dumps({"overall": {"pc_success": 2.0 * successes, "n_episodes": 50}}))
+
+
+@pytest.fixture
+def studies(tmp_path):
+    """A finished base study (vgdp and dp at L0 and L2) and a control study of one variant at L0."""
+    base = write_preset(tmp_path, "base", levels=[0, 2], train={**PROTOCOL["train"], "seeds": [1000, 1001]},
+                        policies={"vgdp": VGDP, "dp": {"config": str(PRESET_DIR.parent / "dp_rgb_cpu.json")}})
+    results = tmp_path / "results"
+    (results / "base").mkdir(parents=True)
+    (results / "base" / "study.json").write_text(json.dumps(load_preset(base).to_json()))
+    for policy, level, split, successes in (("vgdp", 0, "iid", 3), ("vgdp", 0, "ood", 0), ("vgdp", 2, "iid", 4),
+                                            ("dp", 0, "iid", 20)):
+        write_cell(results / "base", policy, level, split, successes)
+    control = write_preset(tmp_path, "control", levels=[0],
+                           policies={"vgdp_changed": {**VGDP, "args": ["--policy.modality_dropout_p=0.1"]}},
+                           baseline={"preset": "base", "policies": ["vgdp"]})
+    write_cell(results / "control", "vgdp_changed", 0, "iid", 16)
+    write_cell(results / "control", "vgdp_changed", 0, "ood", 1)
+    return control, results
+
+
+def report_of(control: Path, results: Path) -> dict:
+    main(["--report-only", "--preset", str(control), "--output-dir", str(results / "control")])
+    return json.loads((results / "control" / "report.json").read_text())
+
+
+def test_the_baselines_cells_on_this_grid_are_reported_and_tested_against_the_new_ones(studies):
+    report = report_of(*studies)
+    assert {(c["policy"], c["level"], c["split"]) for c in report["cells"]} == {
+        ("vgdp", 0, "iid"), ("vgdp", 0, "ood"), ("vgdp_changed", 0, "iid"), ("vgdp_changed", 0, "ood")}
+    iid = next(t for t in report["comparisons"] if t["split"] == "iid")
+    assert iid["policies"] == ["vgdp", "vgdp_changed"] and iid["success"] == [6.0, 32.0]
+    assert iid["p_fisher"] < 0.01  # 3 of 50 against 16 of 50
+    assert report["baseline"] == {"preset": "base", "policies": ["vgdp"]}
+    assert "**Baseline**: `vgdp` are cells of the `base` study" in (studies[1] / "control" / "report.md").read_text()
+
+
+def test_a_baseline_on_another_protocol_is_refused_naming_the_setting_and_both_values(studies):
+    control, results = studies
+    study_file = results / "base" / "study.json"
+    study = json.loads(study_file.read_text())
+    study["eval"]["episodes"] = 20
+    study_file.write_text(json.dumps(study))
+    with pytest.raises(SystemExit, match=r"'eval' is \{'episodes': 20, [^}]*\} there and \{'episodes': 50, [^}]*\} here"):
+        report_of(control, results)
+    study_file.unlink()
+    with pytest.raises(SystemExit, match="Baseline 'base' of study control: no .*study.json"):
+        report_of(control, results)
+
+
+def test_a_baseline_trains_nothing_so_it_leaves_study_json_unchanged(studies):
+    control, _ = studies
+    preset = load_preset(control)
+    assert preset.baseline.preset == "base" and "baseline" not in preset.to_json()
+    assert load_preset("cpu_colour_controls").baseline.policies == ("vgdp", "vgdp_no_dropout")
+
+
+@pytest.mark.parametrize("baseline, message", [
+    ({"preset": "control", "policies": ["vgdp"]}, "another preset than 'control'"),
+    ({"preset": "base", "policies": ["vgdp_changed"]}, "would name both"),
+    ({"preset": "base", "policies": []}, "'policies' must list"),
+    ({"preset": "base"}, "missing key 'policies'"),
+    ({"preset": "base", "policies": ["vgdp"], "seeds": [1]}, "unknown key"),
+])
+def test_bad_baselines_are_rejected_naming_the_key(tmp_path, baseline, message):
+    path = write_preset(tmp_path, "control", levels=[0], policies={"vgdp_changed": VGDP}, baseline=baseline)
+    with pytest.raises(PresetError, match=message):
+        load_preset(path)
