@@ -9,6 +9,7 @@ from lerobot_vgdp.cli.study import main
 from lerobot_vgdp.configs import PRESET_DIR
 from lerobot_vgdp.study.layout import cell_dir
 from lerobot_vgdp.study.preset import PresetError, load_preset
+from lerobot_vgdp.study.readme import begin_marker, end_marker
 
 PROTOCOL = {
     "tasks": ["press_red_button"], "splits": ["iid", "ood"], "device": "cpu",
@@ -47,6 +48,9 @@ def studies(tmp_path):
                            baseline={"preset": "base", "policies": ["vgdp"]})
     write_cell(results / "control", "vgdp_changed", 0, "iid", 16)
     write_cell(results / "control", "vgdp_changed", 0, "ood", 1)
+    for study, policy, hours in (("base", "vgdp", 2.0), ("control", "vgdp_changed", 1.0)):
+        run = cell_dir(results / study / "runs", policy, "press_red_button", 0, "iid").parent
+        (run / "train.json").write_text(json.dumps({"steps": 1500, "wall_s": hours * 3600, "seed": 1000}))
     return control, results
 
 
@@ -64,6 +68,15 @@ def test_the_baselines_cells_on_this_grid_are_reported_and_tested_against_the_ne
     assert iid["p_fisher"] < 0.01  # 3 of 50 against 16 of 50
     assert report["baseline"] == {"preset": "base", "policies": ["vgdp"]}
     assert "**Baseline**: `vgdp` are cells of the `base` study" in (studies[1] / "control" / "report.md").read_text()
+
+
+def test_the_results_page_counts_only_this_studys_own_training_hours(studies):
+    control, results = studies
+    page = results / "results.md"
+    page.write_text(f"{begin_marker('control')}\n{end_marker('control')}\n")
+    main(["--report-only", "--preset", str(control), "--output-dir", str(results / "control"), "--readme", str(page)])
+    text = page.read_text()
+    assert "1.0 wall-clock hours of training in all" in text and "**Baseline**: `vgdp`" in text
 
 
 def test_a_baseline_on_another_protocol_is_refused_naming_the_setting_and_both_values(studies):

@@ -103,7 +103,9 @@ def vgdp_standing(report: dict, pending: list[str]) -> list[str]:
 
 
 def _setup_lines(report: dict, preset: str, output_dir: str, page: str) -> list[str]:
-    runs = [run for run in report.get("runs", []) if run.get("steps")]
+    baseline = set((report.get("baseline") or {}).get("policies", []))  # their setup is their own study's
+    runs = [run for run in report.get("runs", [])
+            if run.get("steps") and policy_and_noise(run["policy"])[0] not in baseline]
     hardware = sorted({hardware_summary(run["hardware"]) for run in runs if run.get("hardware")})
     datasets = sorted({(d["episodes"], d["frames"], d["image_size"]) for run in runs if (d := run.get("dataset"))})
     steps = sorted({run["steps"] for run in runs})
