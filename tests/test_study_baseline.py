@@ -85,7 +85,8 @@ def test_a_baseline_on_another_protocol_is_refused_naming_the_setting_and_both_v
     study = json.loads(study_file.read_text())
     study["eval"]["episodes"] = 20
     study_file.write_text(json.dumps(study))
-    with pytest.raises(SystemExit, match=r"'eval' is \{'episodes': 20, [^}]*\} there and \{'episodes': 50, [^}]*\} here"):
+    there_and_here = r"'eval' is \{'episodes': 20, [^}]*\} there and \{'episodes': 50, [^}]*\} here"
+    with pytest.raises(SystemExit, match=there_and_here):
         report_of(control, results)
     study_file.unlink()
     with pytest.raises(SystemExit, match="Baseline 'base' of study control: no .*study.json"):
