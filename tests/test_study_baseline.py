@@ -79,7 +79,7 @@ def test_the_results_page_counts_only_this_studys_own_training_hours(studies):
     assert "1.0 wall-clock hours of training in all" in text and "**Baseline**: `vgdp`" in text
 
 
-def test_a_baseline_on_another_protocol_is_refused_naming_the_setting_and_both_values(studies):
+def test_a_baseline_on_another_protocol_or_budget_is_refused_naming_the_setting_and_both_values(studies):
     control, results = studies
     study_file = results / "base" / "study.json"
     study = json.loads(study_file.read_text())
@@ -87,6 +87,11 @@ def test_a_baseline_on_another_protocol_is_refused_naming_the_setting_and_both_v
     study_file.write_text(json.dumps(study))
     there_and_here = r"'eval' is \{'episodes': 20, [^}]*\} there and \{'episodes': 50, [^}]*\} here"
     with pytest.raises(SystemExit, match=there_and_here):
+        report_of(control, results)
+    study_file.write_text(json.dumps(load_preset(control.parent / "base.json").to_json()))
+    train_file = cell_dir(results / "base" / "runs", "vgdp", "press_red_button", 0, "iid").parent / "train.json"
+    train_file.write_text(json.dumps({"steps": 3000, "wall_s": 1.0, "seed": 1000}))  # a cell with its own budget
+    with pytest.raises(SystemExit, match="vgdp/press_red_button/L0 trained 3000 steps, this study's cell 1500"):
         report_of(control, results)
     study_file.unlink()
     with pytest.raises(SystemExit, match="Baseline 'base' of study control: no .*study.json"):

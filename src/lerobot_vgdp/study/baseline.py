@@ -5,8 +5,9 @@ cpu_robustness's VGDP on press_red_button L0). Training that policy again would 
 numbers, so the preset names it instead (``"baseline": {"preset": "cpu_robustness", "policies": ["vgdp"]}``) and its
 report shows those cells, with Fisher's tests against the new ones, as if the preset had run them. That holds only on
 the same protocol: :func:`load_baseline` refuses a baseline whose demonstrations, training budget and base seed,
-evaluation, reliance diagnostic or device differ, naming the setting and both values. Only the cells on this preset's
-own tasks, levels, depth noises and seeds are taken.
+evaluation, reliance diagnostic or device differ, naming the setting and both values, and a baseline cell trained for
+another number of steps than this preset gives it. Only the cells on this preset's own tasks, levels, depth noises
+and seeds are taken.
 """
 
 import json
@@ -38,15 +39,21 @@ def load_baseline(preset: StudyPreset, output_dir: Path) -> tuple[list[CellResul
     if missing:
         raise ValueError(f"Baseline {preset.baseline.preset!r} of study {preset.name} has no policy {missing}; it has "
                          f"{sorted(theirs.get('policies', {}))}.")
-    grid = {(run.task, run.level, run.depth_noise, None if run.seed == preset.train.seed else run.seed)
-            for run in preset.runs()}
+    steps = {(run.task, run.level, run.depth_noise, None if run.seed == preset.train.seed else run.seed):
+             preset.steps_of(run) for run in preset.runs()}
 
     def covered(policy_label: str, task: str, level: int, seed: int | None) -> bool:
         policy, noise = policy_and_noise(policy_label)
-        return policy in preset.baseline.policies and (task, level, noise, seed) in grid
+        return policy in preset.baseline.policies and (task, level, noise, seed) in steps
 
-    results = [r for r in load_results(folder / RUNS_DIR) if covered(r.policy, r.task, r.level, r.seed)]
     runs = [r for r in load_runs(folder / RUNS_DIR) if covered(r.policy, r.task, r.level, r.seed)]
+    for run in runs:
+        policy, noise = policy_and_noise(run.policy)
+        trained, expected = (run.train or {}).get("steps"), steps[(run.task, run.level, noise, run.seed)]
+        if trained not in (None, expected):  # a cell of the baseline may have had its own budget
+            raise ValueError(f"Baseline {preset.baseline.preset!r} of study {preset.name}: {run.key} trained "
+                             f"{trained} steps, this study's cell {expected}.")
+    results = [r for r in load_results(folder / RUNS_DIR) if covered(r.policy, r.task, r.level, r.seed)]
     return results, runs
 
 
