@@ -1,4 +1,4 @@
-"""The controlled runs of issue 19 on the colour task: the fused-feature LayerNorm and the preset that runs them."""
+"""The colour task's follow-up presets (issue 19): the controlled runs, the fused-feature LayerNorm, the L2 budget."""
 
 import pytest
 import torch
@@ -71,3 +71,13 @@ def test_the_colour_controls_change_one_thing_each_from_the_robustness_presets_v
                          ("vgdp_fused_norm", "--policy.fusion_output_norm=true")):
         spec = controls.policies[name]
         assert spec.config == vgdp.config and spec.args == (*vgdp.args, change)
+
+
+def test_the_colour_task_at_l2_gets_twice_the_budget_for_all_four_policies_alike():
+    robustness, longer = load_preset("cpu_robustness"), load_preset("cpu_colour_l2")
+    assert (longer.demos, longer.eval, longer.reliance) == (robustness.demos, robustness.eval, robustness.reliance)
+    assert longer.train.steps == 2 * robustness.train.steps
+    assert (longer.train.seed, longer.train.args) == (robustness.train.seed, robustness.train.args)
+    assert longer.policies == robustness.policies
+    assert {(run.policy, run.task, run.level, run.depth_noise, run.seed) for run in longer.runs()} == {
+        (policy, "press_red_button", 2, "none", 1000) for policy in robustness.policies}
