@@ -48,7 +48,7 @@ def load_baseline(preset: StudyPreset, output_dir: Path) -> tuple[list[CellResul
 
     runs = [r for r in load_runs(folder / RUNS_DIR) if covered(r.policy, r.task, r.level, r.seed)]
     for run in runs:
-        policy, noise = policy_and_noise(run.policy)
+        noise = policy_and_noise(run.policy)[1]
         trained, expected = (run.train or {}).get("steps"), steps[(run.task, run.level, noise, run.seed)]
         if trained not in (None, expected):  # a cell of the baseline may have had its own budget
             raise ValueError(f"Baseline {preset.baseline.preset!r} of study {preset.name}: {run.key} trained "
