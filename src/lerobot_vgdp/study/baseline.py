@@ -39,8 +39,8 @@ def load_baseline(preset: StudyPreset, output_dir: Path) -> tuple[list[CellResul
     if missing:
         raise ValueError(f"Baseline {preset.baseline.preset!r} of study {preset.name} has no policy {missing}; it has "
                          f"{sorted(theirs.get('policies', {}))}.")
-    steps = {(run.task, run.level, run.depth_noise, None if run.seed == preset.train.seed else run.seed):
-             preset.steps_of(run) for run in preset.runs()}
+    steps = {(run.task, run.level, run.depth_noise, preset.folder_seed(run)): preset.steps_of(run)
+             for run in preset.runs()}
 
     def covered(policy_label: str, task: str, level: int, seed: int | None) -> bool:
         policy, noise = policy_and_noise(policy_label)

@@ -233,6 +233,10 @@ class StudyPreset:
         """The training steps of ``run``."""
         return self.train.steps if run.steps is None else run.steps
 
+    def folder_seed(self, run: Run) -> int | None:
+        """The seed ``run``'s folders are named by (:func:`~lerobot_vgdp.study.layout.run_dir`): None for the base."""
+        return None if run.seed == self.train.seed else run.seed
+
     def to_json(self) -> dict[str, Any]:
         """The resolved preset, recorded with the results (``study.json``) to detect a changed study."""
         content = asdict(self)

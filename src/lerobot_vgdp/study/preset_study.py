@@ -63,8 +63,7 @@ logger = logging.getLogger(__name__)
 
 def preset_run_dir(folder: Path, preset: StudyPreset, run: Run) -> Path:
     """A run's folder under a results folder or a work dir (the preset's base seed keeps the plain layout)."""
-    seed = None if run.seed == preset.train.seed else run.seed
-    return run_dir(Path(folder) / RUNS_DIR, run.policy, run.task, run.level, run.depth_noise, seed)
+    return run_dir(Path(folder) / RUNS_DIR, run.policy, run.task, run.level, run.depth_noise, preset.folder_seed(run))
 
 
 def eval_result(output_dir: Path, preset: StudyPreset, run: Run, split: str) -> Path:
