@@ -326,6 +326,28 @@ def _alive(pid: int) -> bool:
     return Path(f"/proc/{pid}").is_dir() and "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()
 
 
+def test_the_commit_is_dirty_for_changed_code_and_not_for_a_rewritten_report(tmp_path, monkeypatch):
+    from lerobot_vgdp.study import provenance
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True, text=True).stdout
+
+    git("init", "-q")
+    (tmp_path / "src").mkdir()
+    (tmp_path / "results" / "cpu").mkdir(parents=True)
+    (tmp_path / "src" / "policy.py").write_text("steps = 1500\n")
+    (tmp_path / "results" / "cpu" / "report.md").write_text("vgdp 6 %\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "code and its results")
+    head = git("rev-parse", "HEAD").strip()
+    monkeypatch.setattr(provenance, "REPOSITORY", tmp_path)
+
+    (tmp_path / "results" / "cpu" / "report.md").write_text("vgdp 6 %, vgdp_fused_norm 6 %\n")
+    assert provenance.project_commit() == head
+    (tmp_path / "src" / "policy.py").write_text("steps = 3000\n")
+    assert provenance.project_commit() == f"{head}+dirty"
+
+
 def test_a_preset_run_from_a_checkout_with_uncommitted_changes_is_refused(tmp_path, monkeypatch, capsys):
     from lerobot_vgdp.cli import study
 

@@ -31,7 +31,7 @@ from pathlib import Path
 from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.study.baseline import load_baseline
 from lerobot_vgdp.study.checkpoint_study import StudyCellError, StudyConfig, run_study
-from lerobot_vgdp.study.layout import RUNS_DIR, STUDY_FILE
+from lerobot_vgdp.study.layout import RESULTS_DIR, RUNS_DIR, STUDY_FILE
 from lerobot_vgdp.study.preset import PresetError, StudyPreset, load_preset
 from lerobot_vgdp.study.preset_study import PresetStudy, eval_result
 from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
@@ -185,7 +185,7 @@ def _run_preset(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
     if commit.endswith("+dirty") and not args.allow_dirty:
         parser.error(f"the checkout has uncommitted changes ({commit}): a preset's results must come from a commit "
                      "that others can check out. Commit first (or pass --allow-dirty to record them as dirty).")
-    output_dir = args.output_dir or Path("results") / preset.name
+    output_dir = args.output_dir or Path(RESULTS_DIR) / preset.name
     work_dir = args.work_dir or Path("outputs") / "study" / preset.name
     protocol = PresetStudy(preset, output_dir, work_dir, args.threads)
     try:
@@ -207,7 +207,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     preset = _load_preset(parser, args.preset) if args.preset else None
     if args.output_dir is None:
-        args.output_dir = Path("results") / preset.name if preset else Path("outputs/study")
+        args.output_dir = Path(RESULTS_DIR) / preset.name if preset else Path("outputs/study")
     if args.report_only:
         if args.policy:
             parser.error("--report-only reads finished cells; it takes no --policy.")

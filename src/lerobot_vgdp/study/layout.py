@@ -9,6 +9,7 @@ noise-free twin, and a run of another training seed than the preset's base seed 
 
 from pathlib import Path
 
+RESULTS_DIR = "results"  # a preset's results folder is results/<preset> of the repository, committed
 STUDY_FILE = "study.json"
 REPORT_JSON = "report.json"
 REPORT_MD = "report.md"

@@ -7,6 +7,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from lerobot_vgdp.study.layout import RESULTS_DIR
+
 REPOSITORY = Path(__file__).resolve().parents[3]
 
 
@@ -67,13 +69,15 @@ def hardware_summary(record: dict[str, object]) -> str:
 
 
 def project_commit() -> str:
-    """``git describe``-style commit of the checkout this package runs from (``+dirty`` with local changes)."""
+    """``git describe``-style commit of the checkout this package runs from (``+dirty`` with local changes to tracked
+    files outside ``results/``: one preset's regenerated report must not refuse the next preset's run)."""
     if not (REPOSITORY / ".git").exists() or shutil.which("git") is None:
         return _package_version()
     head = subprocess.run(["git", "-C", str(REPOSITORY), "rev-parse", "HEAD"], capture_output=True, text=True)
     if head.returncode != 0:
         return _package_version()
-    dirty = subprocess.run(["git", "-C", str(REPOSITORY), "status", "--porcelain", "--untracked-files=no"],
+    dirty = subprocess.run(["git", "-C", str(REPOSITORY), "status", "--porcelain", "--untracked-files=no", "--",
+                            ".", f":(exclude){RESULTS_DIR}"],
                            capture_output=True, text=True).stdout.strip()
     return head.stdout.strip() + ("+dirty" if dirty else "")
 
