@@ -98,6 +98,19 @@ def test_a_baseline_on_another_protocol_or_budget_is_refused_naming_the_setting_
         report_of(control, results)
 
 
+def test_a_control_trained_longer_stands_beside_its_baseline_at_the_shared_budget(studies):
+    control, results = studies
+    longer = {"cells": [{"policies": ["vgdp_changed"], "steps": 3000}]}
+    control.write_text(json.dumps({**json.loads(control.read_text()), **longer}))
+    assert {"vgdp", "vgdp_changed"} <= {c["policy"] for c in report_of(control, results)["cells"]}
+    train_file = cell_dir(results / "base" / "runs", "vgdp", "press_red_button", 0, "iid").parent / "train.json"
+    train_file.write_text(json.dumps({"steps": 3000, "wall_s": 1.0, "seed": 1000}))  # this study's other budget
+    assert "vgdp" in {c["policy"] for c in report_of(control, results)["cells"]}
+    train_file.write_text(json.dumps({"steps": 2000, "wall_s": 1.0, "seed": 1000}))
+    with pytest.raises(SystemExit, match="vgdp/press_red_button/L0 trained 2000 steps, this study's cell 1500 or 3000"):
+        report_of(control, results)
+
+
 def test_a_baseline_trains_nothing_so_it_leaves_study_json_unchanged(studies):
     control, _ = studies
     preset = load_preset(control)

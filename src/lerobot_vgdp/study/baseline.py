@@ -6,8 +6,9 @@ numbers, so the preset names it instead (``"baseline": {"preset": "cpu_robustnes
 report shows those cells, with Fisher's tests against the new ones, as if the preset had run them. That holds only on
 the same protocol: :func:`load_baseline` refuses a baseline whose demonstrations, training budget and base seed,
 evaluation, reliance diagnostic or device differ, naming the setting and both values, and a baseline cell trained for
-another number of steps than this preset gives it. Only the cells on this preset's own tasks, levels, depth noises
-and seeds are taken.
+another number of steps than the shared budget or one this preset gives that cell (so a control of one policy
+trained longer can stand beside its baseline's shorter training). Only the cells on this preset's own tasks, levels,
+depth noises and seeds are taken.
 """
 
 import json
@@ -39,20 +40,22 @@ def load_baseline(preset: StudyPreset, output_dir: Path) -> tuple[list[CellResul
     if missing:
         raise ValueError(f"Baseline {preset.baseline.preset!r} of study {preset.name} has no policy {missing}; it has "
                          f"{sorted(theirs.get('policies', {}))}.")
-    steps = {(run.task, run.level, run.depth_noise, preset.folder_seed(run)): preset.steps_of(run)
-             for run in preset.runs()}
+    budgets: dict[tuple, set[int]] = {}  # per grid point: the shared budget and the budgets of this study's runs
+    for run in preset.runs():
+        point = (run.task, run.level, run.depth_noise, preset.folder_seed(run))
+        budgets.setdefault(point, {preset.train.steps}).add(preset.steps_of(run))
 
     def covered(policy_label: str, task: str, level: int, seed: int | None) -> bool:
         policy, noise = policy_and_noise(policy_label)
-        return policy in preset.baseline.policies and (task, level, noise, seed) in steps
+        return policy in preset.baseline.policies and (task, level, noise, seed) in budgets
 
     runs = [r for r in load_runs(folder / RUNS_DIR) if covered(r.policy, r.task, r.level, r.seed)]
     for run in runs:
         noise = policy_and_noise(run.policy)[1]
-        trained, expected = (run.train or {}).get("steps"), steps[(run.task, run.level, noise, run.seed)]
-        if trained not in (None, expected):  # a cell of the baseline may have had its own budget
+        trained, expected = (run.train or {}).get("steps"), budgets[(run.task, run.level, noise, run.seed)]
+        if trained is not None and trained not in expected:  # a cell of the baseline may have had its own budget
             raise ValueError(f"Baseline {preset.baseline.preset!r} of study {preset.name}: {run.key} trained "
-                             f"{trained} steps, this study's cell {expected}.")
+                             f"{trained} steps, this study's cell {' or '.join(map(str, sorted(expected)))}.")
     results = [r for r in load_results(folder / RUNS_DIR) if covered(r.policy, r.task, r.level, r.seed)]
     return results, runs
 
