@@ -81,3 +81,14 @@ def test_the_colour_task_at_l2_gets_twice_the_budget_for_all_four_policies_alike
     assert longer.policies == robustness.policies
     assert {(run.policy, run.task, run.level, run.depth_noise, run.seed) for run in longer.runs()} == {
         (policy, "press_red_button", 2, "none", 1000) for policy in robustness.policies}
+
+
+def test_the_longer_colour_control_changes_only_the_steps_of_the_robustness_presets_vgdp():
+    robustness, longer = load_preset("cpu_robustness"), load_preset("cpu_colour_longer")
+    assert (longer.demos, longer.eval, longer.reliance) == (robustness.demos, robustness.eval, robustness.reliance)
+    assert (longer.train.steps, longer.train.seed, longer.train.args) == (
+        robustness.train.steps, robustness.train.seed, robustness.train.args)
+    assert longer.policies["vgdp_3000_steps"] == robustness.policies["vgdp"]
+    assert [(run.policy, run.task, run.level, run.depth_noise, run.seed, longer.steps_of(run))
+            for run in longer.runs()] == [("vgdp_3000_steps", "press_red_button", 0, "none", 1000, 3000)]
+    assert set(longer.baseline.policies) <= set(robustness.policies)
