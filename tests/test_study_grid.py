@@ -86,9 +86,11 @@ def test_the_robustness_preset_is_the_cpu_protocol_on_the_runs_issue_19_asks_for
     for task, level, noise in (("press_red_button", 0, "none"), ("press_red_button", 2, "none"),
                                ("close_box", 2, "realsense")):
         assert {r.policy for r in runs if (r.task, r.level, r.depth_noise) == (task, level, noise)} == four
-    seeds = {(r.policy, r.seed) for r in runs if (r.task, r.level, r.depth_noise) == ("close_box", 2, "none")}
-    assert seeds == {(policy, seed) for policy in ("vgdp", "dp3") for seed in (1000, 1001, 1002)}
-    assert len(runs) == 18
+    for noise in ("none", "realsense"):
+        seeds = {(r.policy, r.seed) for r in runs if (r.task, r.level, r.depth_noise) == ("close_box", 2, noise)}
+        three_seeds = {(policy, seed) for policy in ("vgdp", "dp3") for seed in (1000, 1001, 1002)}
+        assert seeds == three_seeds | ({("dp", 1000), ("vgdp_no_dropout", 1000)} if noise == "realsense" else set())
+    assert len(runs) == 22
 
 
 def test_wall_time_keeps_only_the_steps_that_made_the_checkpoint():
