@@ -279,6 +279,26 @@ def test_a_changed_preset_does_not_mix_into_earlier_results(tmp_path):
         PresetStudy(edited, output, tmp_path / "work", threads=1)._check_study_file()
 
 
+def test_a_preset_may_gain_cells_and_keep_its_earlier_results(tmp_path):
+    from lerobot_vgdp.study.preset_study import PresetStudy
+
+    def check(cells: list[dict], **changes) -> None:
+        preset = load_preset(write_study(tmp_path, cells=cells, train__seeds=[1000, 1001], **changes))
+        PresetStudy(preset, output, tmp_path / "work", threads=1)._check_study_file()
+
+    output, first, second = tmp_path / "results", {"policies": ["vgdp"]}, {"policies": ["dp3"], "seeds": [1001]}
+    third = {"policies": ["dp3"], "seeds": [1000]}
+    check([first])
+    described = "now DP3 at a second seed too"
+    check([first, second], description=described)  # appended: accepted and recorded
+    assert [cell["policies"] for cell in json.loads((output / "study.json").read_text())["cells"]] == [
+        ["vgdp"], ["dp3"]]
+    with pytest.raises(ValueError, match=r"changed: \['cells'\]"):
+        check([second, first, third], description=described)  # one more cell, but the earlier ones reordered
+    with pytest.raises(ValueError, match=r"changed: \['cells', 'train'\]"):
+        check([first, second, third], description=described, train__steps=5)  # one more, and another budget
+
+
 HOLD_THE_LOCK = """
 import sys
 from pathlib import Path

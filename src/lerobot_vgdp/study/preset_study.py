@@ -61,6 +61,20 @@ from lerobot_vgdp.study.training_log import (
 logger = logging.getLogger(__name__)
 
 
+def appends_cells(previous: dict[str, Any], current: dict[str, Any]) -> bool:
+    """Whether ``current`` is the study ``previous`` with cells appended (and perhaps a new description).
+
+    Appending leaves every earlier run's protocol as it was (a run that two cells give different budgets is refused
+    when the preset loads), so the earlier results stay valid and the study may go on in the same folder.
+    """
+    def rest(content: dict[str, Any]) -> dict[str, Any]:
+        return {key: value for key, value in content.items() if key not in ("cells", "description")}
+
+    earlier, cells = previous.get("cells", []), current.get("cells", [])
+    return bool(earlier) and rest(previous) == rest(current) and len(cells) > len(earlier) and (
+        cells[:len(earlier)] == earlier)
+
+
 def preset_run_dir(folder: Path, preset: StudyPreset, run: Run) -> Path:
     """A run's folder under a results folder or a work dir (the preset's base seed keeps the plain layout)."""
     return run_dir(Path(folder) / RUNS_DIR, run.policy, run.task, run.level, run.depth_noise, preset.folder_seed(run))
@@ -121,18 +135,21 @@ class PresetStudy:
             return todo
 
     def _check_study_file(self) -> None:
-        """Results of another preset (or of a changed one) must not be mixed into this folder."""
+        """Results of another preset (or of a changed one) must not be mixed into this folder; appended cells may."""
         path = self.output_dir / STUDY_FILE
         current = self.preset.to_json()
         if path.is_file():
             previous = json.loads(path.read_text())
-            if previous != current:
+            if previous == current:
+                return
+            if not appends_cells(previous, current):
                 changed = sorted(k for k in current.keys() | previous.keys() if current.get(k) != previous.get(k))
                 raise ValueError(
                     f"{self.output_dir} holds results of a different study (changed: {changed}); use another "
                     "--output-dir, or delete it to start over."
                 )
-            return
+            added = len(current["cells"]) - len(previous["cells"])
+            logger.info(f"Study {self.preset.name} gained {added} cell(s); the results of its earlier cells stay.")
         self.output_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomically(path, current)
 
