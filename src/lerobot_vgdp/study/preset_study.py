@@ -61,18 +61,13 @@ from lerobot_vgdp.study.training_log import (
 logger = logging.getLogger(__name__)
 
 
-def appends_cells(previous: dict[str, Any], current: dict[str, Any]) -> bool:
-    """Whether ``current`` is the study ``previous`` with cells appended (and perhaps a new description).
+def appends_cells(earlier: list[Any], cells: list[Any]) -> bool:
+    """Whether ``cells`` is ``earlier`` with more cells appended.
 
     Appending leaves every earlier run's protocol as it was (a run that two cells give different budgets is refused
     when the preset loads), so the earlier results stay valid and the study may go on in the same folder.
     """
-    def rest(content: dict[str, Any]) -> dict[str, Any]:
-        return {key: value for key, value in content.items() if key not in ("cells", "description")}
-
-    earlier, cells = previous.get("cells", []), current.get("cells", [])
-    return bool(earlier) and rest(previous) == rest(current) and len(cells) > len(earlier) and (
-        cells[:len(earlier)] == earlier)
+    return bool(earlier) and len(cells) > len(earlier) and cells[:len(earlier)] == earlier
 
 
 def preset_run_dir(folder: Path, preset: StudyPreset, run: Run) -> Path:
@@ -142,8 +137,10 @@ class PresetStudy:
             previous = json.loads(path.read_text())
             if previous == current:
                 return
-            if not appends_cells(previous, current):
-                changed = sorted(k for k in current.keys() | previous.keys() if current.get(k) != previous.get(k))
+            changed = sorted(k for k in current.keys() | previous.keys() if current.get(k) != previous.get(k))
+            extended = set(changed) <= {"cells", "description"} and appends_cells(
+                previous.get("cells", []), current.get("cells", []))
+            if not extended:
                 raise ValueError(
                     f"{self.output_dir} holds results of a different study (changed: {changed}); use another "
                     "--output-dir, or delete it to start over."
