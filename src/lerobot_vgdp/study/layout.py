@@ -3,8 +3,9 @@
 A results folder (``results/<preset>/``, committed) holds ``study.json`` (the preset it was made by), the report
 (``report.json``, ``report.md``, ``plots/``) and per training ``runs/<policy>/<task>/level<L>/`` with ``train.json``,
 ``reliance.json``, ``reliance_by_step/<step>.json`` and ``<split>/eval_info.json`` (plus ``cell.json`` for
-evaluations of given checkpoints). A run with depth noise keeps its results one ``depth_noise-<name>`` folder below its
-noise-free twin, and a run of another training seed than the preset's base seed one ``seed-<s>`` folder more.
+evaluations of given checkpoints); a learning curve's earlier checkpoints have theirs in ``step-<s>/<split>/``.
+A run with depth noise keeps its results one ``depth_noise-<name>`` folder below its noise-free twin, and a run of
+another training seed than the preset's base seed one ``seed-<s>`` folder more.
 """
 
 from pathlib import Path
@@ -24,6 +25,7 @@ RUN_RECORD = "run.json"  # in the work dir: the id and command of a training
 LOCK_FILE = ".vgdp-study.lock"
 DEPTH_NOISE_DIR = "depth_noise-"
 SEED_DIR = "seed-"
+CHECKPOINT_STEP_DIR = "step-"  # a run's checkpoint evaluated before its last one (a learning curve's point)
 
 
 def run_dir(runs_dir: Path, policy: str, task: str, level: int, depth_noise: str = "none",
@@ -39,6 +41,11 @@ def cell_dir(runs_dir: Path, policy: str, task: str, level: int, split: str, dep
              seed: int | None = None) -> Path:
     """Where a cell's ``lerobot-eval`` result lives."""
     return run_dir(runs_dir, policy, task, level, depth_noise, seed) / split
+
+
+def curve_point_dir(run_dir: Path, step: int | None) -> Path:
+    """Where the evaluations of a run's checkpoint at ``step`` live (None: its last checkpoint, the run itself)."""
+    return run_dir if step is None else run_dir / f"{CHECKPOINT_STEP_DIR}{step}"
 
 
 def all_run_dirs(runs_dir: str | Path) -> list[Path]:

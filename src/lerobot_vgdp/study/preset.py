@@ -25,6 +25,10 @@ and takes the preset's value for what it leaves out. Without it the grid is the 
 ``"steps"`` trains its runs for that many steps instead of ``train.steps`` (a task that does not learn in the
 shared budget gets more for every policy alike); a run that two entries give different step counts is an error.
 
+``"eval": {"checkpoints": [1500, 3000, 6000]}`` makes a learning curve of every run: its checkpoints at those steps
+(each a multiple of ``train.save_freq``) are kept and evaluated on the same episodes as its last one, and a step at
+or beyond a run's own steps is left out (its last checkpoint is evaluated anyway).
+
 An optional ``"baseline": {"preset": "<other>", "policies": [...]}`` reports those variants' cells of the other
 preset's results beside this preset's own, on the same protocol (``study/baseline.py``): controlled runs that
 change one thing from a policy already trained need not train it again.
@@ -143,11 +147,14 @@ class EvalSpec:
         episodes: Episodes per split.
         seed: Seed of the first episode (``--seed``); disjoint from the demonstrations' seeds.
         episode_length: Steps per episode; None = each task's own length.
+        checkpoints: Training steps whose checkpoint of every run is evaluated too, a learning curve (see the
+            module docstring); the last checkpoint always is.
     """
 
     episodes: int
     seed: int = 1_000_000
     episode_length: int | None = None
+    checkpoints: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -233,6 +240,10 @@ class StudyPreset:
         """The training steps of ``run``."""
         return self.train.steps if run.steps is None else run.steps
 
+    def curve_steps(self, run: Run) -> tuple[int, ...]:
+        """The steps of ``run``'s checkpoints evaluated before its last one (``eval.checkpoints``)."""
+        return tuple(step for step in self.eval.checkpoints if step < self.steps_of(run))
+
     def folder_seed(self, run: Run) -> int | None:
         """The seed ``run``'s folders are named by (:func:`~lerobot_vgdp.study.layout.run_dir`): None for the base."""
         return None if run.seed == self.train.seed else run.seed
@@ -255,6 +266,8 @@ class StudyPreset:
                 cell.pop("steps")
         if not self.train.seeds:
             content["train"].pop("seeds")
+        if not self.eval.checkpoints:
+            content["eval"].pop("checkpoints")
         return json.loads(json.dumps(content, default=str))
 
 
@@ -303,6 +316,10 @@ def load_preset(name_or_path: str | Path) -> StudyPreset:
     )
     cells = tuple(_cell(index, cell, preset, where) for index, cell in enumerate(raw.get("cells") or []))
     baseline = _baseline(raw["baseline"], preset, f"{where}, section 'baseline'") if "baseline" in raw else None
+    uncheckpointed = [step for step in preset.eval.checkpoints if step < 1 or step % preset.train.save_freq]
+    if uncheckpointed:
+        raise PresetError(f"{where}, section 'eval': 'checkpoints' {uncheckpointed} are not positive multiples of "
+                          f"train.save_freq = {preset.train.save_freq}, so no checkpoint is saved there.")
     return replace(preset, cells=cells, baseline=baseline)
 
 
@@ -375,10 +392,10 @@ def _section(raw: dict, key: str, cls: type, where: str) -> Any:
             if not isinstance(value, list) or not all(isinstance(a, str) and a.startswith("--") for a in value):
                 raise PresetError(f"{where}: 'args' must be a list of '--key=value' strings, got {value!r}.")
             value = tuple(value)
-        elif spec.name == "seeds":
+        elif spec.name in ("seeds", "checkpoints"):
             if (not isinstance(value, list) or not value or len(set(value)) != len(value)
                     or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)):
-                raise PresetError(f"{where}: 'seeds' must list distinct non-negative integers, got {value!r}.")
+                raise PresetError(f"{where}: {spec.name!r} must list distinct non-negative integers, got {value!r}.")
             value = tuple(value)
         elif value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
             raise PresetError(f"{where}: {spec.name!r} must be a non-negative integer, got {value!r}.")

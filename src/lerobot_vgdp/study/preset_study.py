@@ -9,7 +9,9 @@ IID and OOD scenes and diagnosed for modality reliance on held-out episodes. Two
 - ``output_dir`` (small, committed): ``study.json`` (the preset), and per run
   ``runs/<policy>/<task>/level<L>/{train.json,<split>/eval_info.json,reliance.json}``, then the report. Once a
   training finishes, each checkpoint it saved on its way is diagnosed too (``reliance_by_step/<step>.json``) and
-  then deleted, so the report can show how the reliance develops with the steps.
+  then deleted, so the report can show how the reliance develops with the steps. Before that, the checkpoints a
+  learning curve names (the preset's ``eval.checkpoints``) are evaluated on the same episodes as the last one
+  (``step-<s>/<split>/eval_info.json``).
 
 With a preset's ``depth_noise`` axis, a run with noise ``<n>`` other than "none" has its demonstrations recorded
 with ``vgdp-generate-demos --depth-noise=<n>`` and is evaluated with ``--env.depth_noise=<n>``; each of its folders
@@ -45,6 +47,7 @@ from lerobot_vgdp.study.layout import (
     RUNS_DIR,
     STUDY_FILE,
     TRAIN_RESULT,
+    curve_point_dir,
     run_dir,
 )
 from lerobot_vgdp.study.preset import Run, StudyPreset
@@ -75,8 +78,9 @@ def preset_run_dir(folder: Path, preset: StudyPreset, run: Run) -> Path:
     return run_dir(Path(folder) / RUNS_DIR, run.policy, run.task, run.level, run.depth_noise, preset.folder_seed(run))
 
 
-def eval_result(output_dir: Path, preset: StudyPreset, run: Run, split: str) -> Path:
-    return preset_run_dir(output_dir, preset, run) / split / EVAL_INFO
+def eval_result(output_dir: Path, preset: StudyPreset, run: Run, split: str, step: int | None = None) -> Path:
+    """A run's evaluation on ``split``: of its last checkpoint, or (``step``) of a learning curve's earlier one."""
+    return curve_point_dir(preset_run_dir(output_dir, preset, run), step) / split / EVAL_INFO
 
 
 class PresetStudy:
@@ -106,15 +110,16 @@ class PresetStudy:
     def run_work_dir(self, run: Run) -> Path:
         return preset_run_dir(self.work_dir, self.preset, run)
 
-    def eval_result(self, run: Run, split: str) -> Path:
-        return eval_result(self.output_dir, self.preset, run, split)
+    def eval_result(self, run: Run, split: str, step: int | None = None) -> Path:
+        return eval_result(self.output_dir, self.preset, run, split, step)
 
     def checkpoint(self, run: Run) -> Path:
         return self.run_work_dir(run) / "train" / "checkpoints" / "last"
 
     def expected_results(self, run: Run) -> list[Path]:
         result = self.result_dir(run)
-        evals = [self.eval_result(run, split) for split in self.preset.splits]
+        steps = (*self.preset.curve_steps(run), None)
+        evals = [self.eval_result(run, split, step) for step in steps for split in self.preset.splits]
         return [result / TRAIN_RESULT, *evals, result / RELIANCE_RESULT]
 
     # ------------------------------------------------------------------ the whole study
@@ -156,6 +161,7 @@ class PresetStudy:
         train_result = self.result_dir(run) / TRAIN_RESULT
         if self._needs_training(run):
             self.train(run, train_dataset)
+        self.evaluate_curve(run)  # before the checkpoints on the way are deleted below
         if self._intermediate_checkpoints(run):
             heldout = self.demos.ensure(run.task, run.level, "heldout", run.depth_noise)
             self.diagnose_reliance_over_training(run, heldout, train_dataset)
@@ -273,31 +279,51 @@ class PresetStudy:
         write_json_atomically(self.result_dir(run) / TRAIN_RESULT, result)
 
     # ------------------------------------------------------------------ evaluation
-    def eval_command(self, run: Run, split: str, output_dir: Path) -> list[str]:
+    def eval_command(self, run: Run, split: str, output_dir: Path, checkpoint: Path | None = None) -> list[str]:
         p = self.preset
         return lerobot_eval_command(
-            self.checkpoint(run) / "pretrained_model", run.task, run.level, split, image_size=p.demos.image_size,
-            episodes=p.eval.episodes, device=p.device, output_dir=output_dir, seed=p.eval.seed,
-            episode_length=p.eval.episode_length, depth_noise=run.depth_noise,
+            (checkpoint or self.checkpoint(run)) / "pretrained_model", run.task, run.level, split,
+            image_size=p.demos.image_size, episodes=p.eval.episodes, device=p.device, output_dir=output_dir,
+            seed=p.eval.seed, episode_length=p.eval.episode_length, depth_noise=run.depth_noise,
         )
 
-    def evaluate(self, run: Run, split: str, run_id: str) -> None:
-        """``lerobot-eval`` of the run's checkpoint on one split; publishes its ``eval_info.json``."""
-        output = self.run_work_dir(run) / "eval" / split
+    def evaluate(self, run: Run, split: str, run_id: str, step: int | None = None,
+                 checkpoint: Path | None = None) -> None:
+        """``lerobot-eval`` of the run's last checkpoint (or of ``checkpoint``, saved at ``step``) on one split;
+        publishes its ``eval_info.json``."""
+        output = curve_point_dir(self.run_work_dir(run) / "eval", step) / split
         shutil.rmtree(output, ignore_errors=True)  # an interrupted evaluation starts over
-        command = self.eval_command(run, split, output)
-        logger.info(f"lerobot-eval {run} {split} ({self.preset.eval.episodes} episodes)")
+        command = self.eval_command(run, split, output, checkpoint)
+        at_step = "" if step is None else f" at step {step}"
+        logger.info(f"lerobot-eval {run}{at_step} {split} ({self.preset.eval.episodes} episodes)")
         began = time.monotonic()
-        run_logged(command, self.run_work_dir(run) / f"eval_{split}.log", f"lerobot-eval of {run} {split}",
-                   self.threads)
+        log = self.run_work_dir(run) / (f"eval_{split}.log" if step is None else f"eval_step{step}_{split}.log")
+        run_logged(command, log, f"lerobot-eval of {run}{at_step} {split}", self.threads)
         info = json.loads((output / EVAL_INFO).read_text())
         info["overall"].pop("video_paths", None)  # videos stay in the work dir; results hold numbers only
         info["vgdp_study"] = {"run_id": run_id, "split": split, "seed": self.preset.eval.seed,
+                              "checkpoint_step": self.preset.steps_of(run) if step is None else step,
                               **measurement_record(command, time.monotonic() - began, self.threads),
                               **({} if run.depth_noise == "none" else {"depth_noise": run.depth_noise})}
-        final = self.eval_result(run, split)
+        final = self.eval_result(run, split, step)
         final.parent.mkdir(parents=True, exist_ok=True)
         write_json_atomically(final, info)
+
+    def evaluate_curve(self, run: Run) -> None:
+        """``lerobot-eval`` of each earlier checkpoint of the learning curve whose result is missing."""
+        missing = [(step, split) for step in self.preset.curve_steps(run) for split in self.preset.splits
+                   if not self.eval_result(run, split, step).is_file()]
+        if not missing:
+            return
+        checkpoints = self._intermediate_checkpoints(run)
+        lost = sorted({step for step, _ in missing} - set(checkpoints))
+        if lost:
+            raise StudyStepError(f"{run}: the learning curve needs the checkpoints at steps {lost}, which "
+                                 f"{self.run_work_dir(run) / 'train' / 'checkpoints'} no longer holds; delete "
+                                 f"{self.result_dir(run)} to train the run again.")
+        run_id = self._run_record(run)["run_id"]
+        for step, split in missing:
+            self.evaluate(run, split, run_id, step, checkpoints[step])
 
     # ------------------------------------------------------------------ modality reliance
     def _reliance_command(self, run: Run, checkpoint: Path, output: Path, heldout: Path, train_dataset: Path,
