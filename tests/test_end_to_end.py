@@ -136,7 +136,8 @@ def as_saved_before_the_depth_and_shape_steps(checkpoint: Path) -> None:
     (checkpoint / "config.json").write_text(json.dumps(config))
     pipeline = json.loads((checkpoint / "policy_preprocessor.json").read_text())
     pipeline["steps"] = [s for s in pipeline["steps"]
-                         if s.get("registry_name") not in ("vgdp_depth_to_metres", "vgdp_check_input_shapes")]
+                         if s.get("registry_name") not in ("vgdp_unpack_depth", "vgdp_depth_to_metres",
+                                                           "vgdp_check_input_shapes")]
     cloud = next(s for s in pipeline["steps"] if s.get("registry_name") == "vgdp_depth_to_pointcloud")
     cloud["config"]["depth_unit"] = "mm"
     del cloud["config"]["allow_resize"]

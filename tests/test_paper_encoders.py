@@ -79,10 +79,11 @@ def test_unknown_encoder_or_fusion_lists_the_registered_ones():
 @pytest.mark.parametrize(
     ("overrides", "steps"),
     [
-        ({}, ["vgdp_check_input_shapes", "vgdp_depth_to_metres", "vgdp_depth_to_pointcloud"]),
-        ({"encoder": "rgbd"}, ["vgdp_check_input_shapes", "vgdp_depth_to_metres"]),
+        ({}, ["vgdp_unpack_depth", "vgdp_check_input_shapes", "vgdp_depth_to_metres", "vgdp_depth_to_pointcloud"]),
+        ({"encoder": "rgbd"}, ["vgdp_unpack_depth", "vgdp_check_input_shapes", "vgdp_depth_to_metres"]),
         ({"encoder": "rgb"}, ["vgdp_check_input_shapes"]),
-        ({"encoder": "pointcloud"}, ["vgdp_check_input_shapes", "vgdp_depth_to_metres", "vgdp_depth_to_pointcloud"]),
+        ({"encoder": "pointcloud"}, ["vgdp_unpack_depth", "vgdp_check_input_shapes", "vgdp_depth_to_metres",
+                                     "vgdp_depth_to_pointcloud"]),
     ],
 )
 def test_each_variant_gets_only_the_depth_steps_it_reads(tmp_path, overrides, steps):

@@ -1,8 +1,10 @@
 """VGDP's pre/post-processing pipelines (found by LeRobot's factory as `make_vgdp_pre_post_processors`).
 
-Input: rename → add batch dim → shape check → depth → metres → point cloud (CPU, cached for dataset frames) →
-device → normalize. Each variant gets only the steps it reads: depth → metres for every variant that reads depth
-(the RGB-D baseline, the point-cloud ones), the cloud only for the variants that use it. The shape check
+Input: rename → add batch dim → unpack depth → shape check → depth → metres → point cloud (CPU, cached for dataset
+frames) → device → normalize. Each variant gets only the steps it reads: the unpacking of a packed depth image
+(``geometry/packed_depth.py``, what a robot sends through LeRobot 0.7's remote inference) and depth → metres for
+every variant that reads depth (the RGB-D baseline, the point-cloud ones), the cloud only for the variants that use
+it. The shape check
 (``policy/input_check.py``) names a key whose per-frame shape is not the checkpoint's. The depth steps run before
 the device step so that FPS works on CPU memory whatever the policy device, and the normalizer skips depth and
 camera poses (they are geometry in metres, not image statistics).
@@ -23,6 +25,7 @@ from lerobot.processor import (
 
 from lerobot_vgdp.constants import POINTCLOUD_KEY, POINTCLOUD_VALID_KEY
 from lerobot_vgdp.geometry.depth import DepthToMetresStep
+from lerobot_vgdp.geometry.packed_depth import UnpackDepthStep
 from lerobot_vgdp.geometry.processor_step import DepthToPointCloudStep
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.input_check import CheckInputShapesStep, expected_shapes
@@ -67,7 +70,8 @@ def make_vgdp_pre_post_processors(
         stats=dataset_stats,
     )
     check_shapes = CheckInputShapesStep(expected_shapes(config.input_features))
-    input_steps = [steps.rename_observations, steps.add_batch_dim, check_shapes]
+    unpack = [UnpackDepthStep(depth_key=config.resolved_depth_key)] if config.uses_depth else []
+    input_steps = [steps.rename_observations, steps.add_batch_dim, *unpack, check_shapes]
     if config.uses_depth:
         input_steps.append(make_depth_to_metres_step(config))
     if config.uses_pointcloud:
