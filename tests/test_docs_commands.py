@@ -19,18 +19,17 @@ import sys
 from pathlib import Path
 
 import pytest
+from documented import documented_commands
 from lerobot.configs import parser
 from lerobot.configs.eval import EvalPipelineConfig
 from lerobot.configs.train import TrainPipelineConfig
 from policy_helpers import small_config
 
 from lerobot_vgdp.cli import configs, generate_demos, set_camera, study, viz
-from lerobot_vgdp.configs import training_configs
 from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 from lerobot_vgdp.policy.processor_vgdp import make_vgdp_pre_post_processors
 
 REPO = Path(__file__).resolve().parents[1]
-PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 ARGPARSE_CLIS = {"vgdp-configs": configs, "vgdp-generate-demos": generate_demos, "vgdp-set-camera": set_camera,
                  "vgdp-study": study, "vgdp-viz": viz}
 # Programs whose documented lines run for real in another test (on the MuJoCo backends, a local Hub stand-in).
@@ -57,20 +56,6 @@ COVERED_ELSEWHERE = {
 LAUNCHERS = ("torchrun", "accelerate")
 
 
-def documented_commands() -> list[tuple[str, list[str]]]:
-    """(page, argv) of every command line of every ```bash block, continuation lines joined, comments dropped."""
-    commands = []
-    for page in PAGES:
-        for block in re.findall(r"```bash\n(.*?)```", page.read_text(), re.S):
-            for line in re.sub(r"\\\n\s*", " ", block).splitlines():
-                argv = shlex.split(expand_substitutions(line), comments=True)
-                while argv and re.fullmatch(r"[A-Z_]+=\S*", argv[0]):  # VAR=value prefixes
-                    argv = argv[1:]
-                if argv:
-                    commands.append((page.name, argv))
-    return commands
-
-
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory) -> Path:
     """A real (untrained) checkpoint folder, for the ``--policy.path`` placeholders."""
@@ -80,12 +65,6 @@ def checkpoint(tmp_path_factory) -> Path:
     for pipeline in make_vgdp_pre_post_processors(config):
         pipeline.save_pretrained(folder)
     return folder
-
-
-def expand_substitutions(line: str) -> str:
-    """The shell's ``$(...)`` of the docs: a shipped config's path, ``which``, and the node rank."""
-    line = re.sub(r"\$\(vgdp-configs path (\w+)\)", lambda m: str(training_configs()[m[1]]), line)
-    return re.sub(r"\$\(which ([\w-]+)\)", r"\1", line).replace("$NODE_RANK", "0")
 
 
 def substituted(argv: list[str], checkpoint: Path, data: Path) -> list[str]:

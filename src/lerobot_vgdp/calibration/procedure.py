@@ -18,7 +18,6 @@ from draccus.utils import ParsingError
 from lerobot.robots.config import RobotConfig
 from lerobot.robots.utils import make_robot_from_config
 
-import lerobot_vgdp.robots  # noqa: F401  (registers --robot.type=franka and the RGB-D camera types)
 from lerobot_vgdp.calibration.board import BoardSpec, BoardView, detect_board, write_board_image
 from lerobot_vgdp.calibration.solve import (
     HAND_EYE_METHODS,

@@ -6,11 +6,23 @@ LeRobot's config classes, which import torch) print their docstring and their co
 """
 
 import ast
+import importlib
 import sys
 from pathlib import Path
 
 HELP_FLAGS = ("-h", "--help")
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+# The module LeRobot's plugin discovery (``register_third_party_plugins``) imports: the distribution's name.
+PLUGIN_MODULE = "lerobot_policy_vgdp"
+
+
+def register_plugin() -> None:
+    """Makes the plugin's LeRobot types known (``--policy.type=vgdp``, its processor steps, ``--env.type=vgdp_franka``,
+    ``--robot.type=franka``, the RGB-D cameras, ``--teleop.type=gello``) the way LeRobot's own commands do: by
+    importing :data:`PLUGIN_MODULE`, which calls :func:`lerobot_vgdp.register`. Every ``vgdp-*`` command that parses
+    or loads those types calls this first, so it works from a fresh shell and never depends on what another module
+    imported before it."""
+    importlib.import_module(PLUGIN_MODULE)
 
 
 def help_requested(argv: list[str]) -> bool:

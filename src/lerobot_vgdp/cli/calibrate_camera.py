@@ -26,18 +26,20 @@ With ``--robot.backend=mujoco``, ``--sim_board=gripper|table`` puts the same boa
 
 import sys
 
-from lerobot_vgdp.cli import help_requested, print_light_help
+from lerobot_vgdp.cli import help_requested, print_light_help, register_plugin
 
 PROG = "vgdp-calibrate-camera"
 
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: ``--help`` from this docstring and the config's Args (no torch import), else the
-    procedure's own ``main`` (draccus flags, errors as one line with status 1)."""
+    procedure's own ``main`` (draccus flags, errors as one line with status 1) once ``--robot.type=franka`` and the
+    RGB-D camera types are registered."""
     argv = sys.argv[1:] if argv is None else argv
     if help_requested(argv):
         print_light_help(PROG, __doc__, "calibration/procedure.py", "CalibrateCameraConfig")
         return 0
+    register_plugin()
     from lerobot_vgdp.calibration.procedure import main as run_procedure
 
     return run_procedure(argv, PROG)

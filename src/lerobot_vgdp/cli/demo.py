@@ -25,6 +25,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from lerobot_vgdp.cli import register_plugin
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.lerobot_compat import no_experiment_tracker
 
@@ -98,9 +99,7 @@ def save_untrained(trained: Path, untrained: Path, seed: int) -> None:
     """The trained checkpoint's network freshly initialized (seeded), with the trained checkpoint's processors."""
     import torch
 
-    import lerobot_vgdp
-
-    lerobot_vgdp.register()  # registers the policy type
+    register_plugin()
     from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
 
     shutil.copytree(trained, untrained)
@@ -161,9 +160,7 @@ The README's "Results" section has VGDP against DP and DP3 after longer training
 
 
 def offline_errors(settings: DemoSettings, checkpoint: Path, dataset: Path) -> dict[str, float]:
-    import lerobot_vgdp
-
-    lerobot_vgdp.register()  # registers the policy and its processor steps in this process
+    register_plugin()
     from lerobot_vgdp.policy.offline import action_errors, dataset_windows, evenly_spaced, load_checkpoint, open_dataset
 
     trained = load_checkpoint(checkpoint)

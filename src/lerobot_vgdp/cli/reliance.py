@@ -20,6 +20,8 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+from lerobot_vgdp.cli import register_plugin
+
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="vgdp-reliance", description=__doc__.split("\n\n")[0])
@@ -47,9 +49,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def measure(args: argparse.Namespace) -> dict:
     import torch
 
-    import lerobot_vgdp
-
-    lerobot_vgdp.register()  # registers the policy type and the point-cloud step
+    register_plugin()
     from lerobot_vgdp.policy.offline import (
         dataset_windows,
         episode_starts,

@@ -20,6 +20,8 @@ import logging
 import time
 from pathlib import Path
 
+from lerobot_vgdp.cli import register_plugin
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vgdp-viz", description=__doc__.split("\n\n")[0])
@@ -71,9 +73,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def frames_of(args: argparse.Namespace):
     """(scene, frames) of the dataset episode or the live simulator."""
-    import lerobot_vgdp
-
-    lerobot_vgdp.register()  # registers the policy type, the processor steps and the env
+    register_plugin()
     from lerobot_vgdp.policy.offline import load_checkpoint
     from lerobot_vgdp.viz.sources import dataset_frames, open_episode
 
