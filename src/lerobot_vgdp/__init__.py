@@ -9,6 +9,7 @@ Importing this package is light (no torch, LeRobot or MuJoCo), so the ``vgdp-*``
 - the simulated Franka RGB-D env ``vgdp_franka`` (``lerobot-eval --env.type=vgdp_franka``),
 - the Franka robot and the GELLO teleoperator (``lerobot-record/-replay/-teleoperate/-rollout``),
 
+makes LeRobot's parser print the plugin configs' own messages for bad values (``lerobot_vgdp.config_errors``),
 and puts the fast dataset reader (``lerobot_vgdp.datasets``: decoded-frame cache, in-memory columns) behind
 LeRobot's; it returns the same samples, and ``VGDP_FAST_READER=0`` turns it off.
 
@@ -27,6 +28,7 @@ def register() -> None:
         return
     from lerobot_vgdp import datasets  # noqa: F401  (installs the fast reader)
     from lerobot_vgdp.cameras import configs as _camera_configs  # noqa: F401  (mujoco_rgbd, realsense_rgbd)
+    from lerobot_vgdp.config_errors import install_config_error_messages
     from lerobot_vgdp.envs import configs as _env_configs  # noqa: F401  (vgdp_franka + its env processor step)
     from lerobot_vgdp.geometry import depth as _depth_step  # noqa: F401  (vgdp_depth_to_metres)
     from lerobot_vgdp.geometry import packed_depth as _packed_depth  # noqa: F401  (vgdp_unpack_depth)
@@ -38,6 +40,7 @@ def register() -> None:
     from lerobot_vgdp.teleoperators.gello import config_gello as _teleop_config  # noqa: F401  (gello)
 
     install_model_card_section(_model_card_section)
+    install_config_error_messages()  # a bad --policy.* value prints the config's own message, not draccus's
     _registered = True
 
 
