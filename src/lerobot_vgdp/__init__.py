@@ -6,7 +6,8 @@ Importing this package is light (no torch, LeRobot or MuJoCo), so the ``vgdp-*``
 - the policy config ``vgdp`` (``lerobot-train --policy.type=vgdp``),
 - the processor steps ``vgdp_unpack_depth``, ``vgdp_depth_to_metres``, ``vgdp_depth_to_pointcloud`` and
   ``vgdp_check_input_shapes`` (rebuilt from ``policy_preprocessor.json``),
-- the simulated Franka RGB-D env ``vgdp_franka`` (``lerobot-eval --env.type=vgdp_franka``),
+- the simulated Franka RGB-D env ``vgdp_franka`` (``lerobot-eval --env.type=vgdp_franka``) and Meta-World with
+  depth, ``vgdp_metaworld`` (its ``metaworld`` package is an optional extra),
 - the Franka robot and the GELLO teleoperator (``lerobot-record/-replay/-teleoperate/-rollout``),
 
 makes LeRobot's parser print the plugin configs' own messages for bad values (``lerobot_vgdp.config_errors``),
@@ -30,6 +31,7 @@ def register() -> None:
     from lerobot_vgdp.cameras import configs as _camera_configs  # noqa: F401  (mujoco_rgbd, realsense_rgbd)
     from lerobot_vgdp.config_errors import install_config_error_messages
     from lerobot_vgdp.envs import configs as _env_configs  # noqa: F401  (vgdp_franka + its env processor step)
+    from lerobot_vgdp.envs import metaworld as _metaworld_env  # noqa: F401  (vgdp_metaworld)
     from lerobot_vgdp.geometry import depth as _depth_step  # noqa: F401  (vgdp_depth_to_metres)
     from lerobot_vgdp.geometry import packed_depth as _packed_depth  # noqa: F401  (vgdp_unpack_depth)
     from lerobot_vgdp.geometry import processor_step as _processor_step  # noqa: F401  (vgdp_depth_to_pointcloud)

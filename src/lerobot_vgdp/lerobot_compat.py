@@ -74,3 +74,14 @@ def dynamixel_bus(port: str, motors: dict, baudrate: int):
         bus.port_handler.baudrate = baudrate
     bus.default_baudrate = baudrate
     return bus
+
+
+def metaworld_task_table() -> dict:
+    """LeRobot's own Meta-World task table (``metaworld_config.json``: each ``*-v3`` task's language instruction,
+    scripted-policy class and difficulty group), which its ``--env.type=metaworld`` reads: under ``lerobot/envs/``
+    on 0.6, ``lerobot/sim/integrations/`` on 0.7. Read as JSON, so naming tasks needs neither Meta-World nor MuJoCo."""
+    import json
+    from importlib.resources import files
+
+    folder = ("sim", "integrations") if is_lerobot_07() else ("envs",)
+    return json.loads(files("lerobot").joinpath(*folder, "metaworld_config.json").read_text())

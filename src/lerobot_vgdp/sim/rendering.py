@@ -27,9 +27,12 @@ class MujocoRgbdRenderer:
         model: Compiled model; its offscreen buffer is grown to the image if needed.
         width, height: Image size in pixels.
         camera_name: Name of the camera in the model.
+        geom_groups: The geom groups drawn: this package's scenes put everything in ``RENDER_GEOM_GROUP``; models
+            of other origin (Meta-World) show MuJoCo's default visible groups 0-2.
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera_name: str = CAMERA_NAME):
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera_name: str = CAMERA_NAME,
+                 geom_groups: tuple[int, ...] = (RENDER_GEOM_GROUP,)):
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         self.model, self.camera_name, self.width, self.height = model, camera_name, width, height
@@ -37,7 +40,7 @@ class MujocoRgbdRenderer:
         self._renderer: mujoco.Renderer | None = None
         self.options = mujoco.MjvOption()
         self.options.geomgroup[:] = 0
-        self.options.geomgroup[RENDER_GEOM_GROUP] = 1
+        self.options.geomgroup[list(geom_groups)] = 1
 
     @property
     def renderer(self) -> mujoco.Renderer:
