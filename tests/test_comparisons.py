@@ -2,12 +2,15 @@
 report reads seed folders and shows both."""
 
 import json
+from pathlib import Path
 
 import pytest
 
-from lerobot_vgdp.study.comparisons import fisher_exact_p, pairwise_tests, pool_seeds
+from lerobot_vgdp.study.comparisons import fisher_exact_p, pairwise_tests, pool_seeds, sign_flip_p, welch_p
 from lerobot_vgdp.study.report import CellResult, build_report, load_results, load_runs
 from lerobot_vgdp.study.report_markdown import report_markdown
+
+RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
 @pytest.mark.parametrize(("table", "p"), [
@@ -88,3 +91,36 @@ def test_code_marks_name_commits_missing_from_the_repository_dirty_trees_and_dif
     assert marks["dirty"] == [f"{head[:12]} with uncommitted changes"]
     assert marks["differs"] == ["its training and evaluation ran on different src/"]
     assert marks["unrecorded"] == ["a commit was not recorded"]
+
+
+@pytest.mark.parametrize(("differences", "p"), [
+    ([1] * 10, 2 / 2**10),  # ten discordant scenes, all one side's: exact McNemar
+    ([1] * 10 + [0] * 40, 2 / 2**10),  # concordant scenes carry no information
+    ([1, -1], 1.0),
+    ([2, 1], 0.5),  # sign patterns sum to ±3, ±1: two of four are as far from 0 as 3
+    ([1] * 6 + [-1] * 2, 0.2890625),  # McNemar 6 vs 2: 2 · P(Binomial(8, ½) ≥ 6) = 2 · 37 / 256
+])
+def test_the_scene_sign_flip_test_matches_known_answers(differences, p):
+    assert sign_flip_p(differences) == pytest.approx(p, rel=1e-12)
+
+
+def test_welch_on_the_seed_rates_matches_scipy_and_handles_spreads_of_zero():
+    # results/cpu_robustness close_box L2 IID, DP3's three seeds against VGDP's; scipy.stats.ttest_ind(equal_var=False)
+    assert welch_p([96.0, 94.0, 100.0], [90.0, 92.0, 86.0]) == pytest.approx(0.0423945, rel=1e-5)
+    assert welch_p([32.0, 32.0, 32.0], [24.0, 28.0, 22.0]) == pytest.approx(0.0532707, rel=1e-5)
+    assert welch_p([10.0, 10.0], [10.0, 10.0]) == 1.0 and welch_p([10.0, 10.0], [20.0, 20.0]) == 0.0
+
+
+def test_the_committed_three_seed_cells_are_compared_by_scene_and_by_seed():
+    """The issue's case: DP3 against VGDP on clean close_box L2 IID, three seeds each on the same 50 scenes — pooled
+    Fisher said p = 0.022; the scene test and Welch on the seeds say 0.038 and 0.042, so the verdict holds, on the
+    larger p."""
+    results = [r for r in load_results(RESULTS / "cpu_robustness" / "runs")
+               if (r.task, r.level, r.split) == ("close_box", 2, "iid") and r.policy in ("dp3", "vgdp")]
+    assert len(results) == 6 and all(len(r.outcomes) == 50 and r.eval_seed == 1000000 for r in results)
+    (test,) = pairwise_tests(results)
+    assert test["seeds"] == [3, 3] and "p_fisher" not in test
+    assert test["p_scene"] == pytest.approx(0.0381, abs=5e-4) and test["p_seeds"] == pytest.approx(0.0424, abs=5e-4)
+    assert test["p"] == test["p_seeds"] and test["verdict"] == "clear"
+    one_seed = pairwise_tests([r for r in results if r.seed is None])[0]  # seed 1000 alone: 96 against 90
+    assert one_seed["seeds"] == [1, 1] and "p_seeds" not in one_seed and one_seed["verdict"] == "unresolved"

@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically
-from lerobot_vgdp.study.comparisons import fisher_exact_p
+from lerobot_vgdp.study.comparisons import VERDICTS, comparison_method
 from lerobot_vgdp.study.layout import EVAL_INFO, RUNS_DIR, cell_dir, policy_and_noise, policy_label
 from lerobot_vgdp.study.paper_tables import cross_level_table, cross_task_table, noisy_depth_table
 from lerobot_vgdp.study.provenance import hardware_summary
@@ -22,6 +22,7 @@ from lerobot_vgdp.study.report_markdown import (
     code_marks_lines,
     comparisons_table,
     condition_scale_table,
+    curve_tables,
     reliance_over_training_table,
     reliance_table,
     seed_table,
@@ -30,7 +31,6 @@ from lerobot_vgdp.study.report_markdown import (
 )
 
 BLOCKS = ("results", "summary")
-SIGNIFICANCE = 0.05  # the p below which a difference counts as resolved
 
 
 def begin_marker(preset: str, block: str = "results") -> str:
@@ -48,58 +48,59 @@ def _vgdp_policy(report: dict) -> str | None:
     return next((policy for policy, row in rows.items() if row == "VGDP"), "vgdp" if "vgdp" in rows else None)
 
 
-def _against_vgdp(report: dict) -> list[tuple[str, str, str, int, str, dict, dict, float]]:
-    """(policy, the VGDP it is compared with, task, level, split, its cell, VGDP's cell, Fisher's exact p of the
-    two) per other cell; a cell is compared with VGDP's on the same depth noise."""
+def _against_vgdp(report: dict) -> list[tuple[str, str, str, int, str, dict]]:
+    """(policy, the VGDP it is compared with, task, level, split, their comparison of ``report["comparisons"]``)
+    per other cell; a cell is compared with VGDP's on the same depth noise. The comparison's ``success`` and
+    ``seeds`` are reordered to put the other policy first."""
     vgdp = _vgdp_policy(report)
-    cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
     pairs = []
-    for (policy, task, level, split), cell in sorted(cells.items()):
-        reference = policy_label(vgdp, policy_and_noise(policy)[1])
-        own = cells.get((reference, task, level, split))
-        if policy == reference or own is None:
+    for test in report.get("comparisons") or []:
+        first, second = test["policies"]
+        reference = policy_label(vgdp, policy_and_noise(first)[1]) if vgdp else None
+        if reference not in (first, second):
             continue
-        counts = [(round(c["pc_success"] * c["n_episodes"] / 100), c["n_episodes"]) for c in (cell, own)]
-        pairs.append((policy, reference, task, level, split, cell, own, fisher_exact_p(*counts[0], *counts[1])))
-    return pairs
+        order = [0, 1] if second == reference else [1, 0]
+        ordered = {**test, **{key: [test[key][i] for i in order] for key in ("success", "seeds", "policies")}}
+        pairs.append((ordered["policies"][0], reference, test["task"], test["level"], test["split"], ordered))
+    return sorted(pairs, key=lambda pair: pair[:5])
 
 
 def _p_text(p: float) -> str:
     return "< 0.001" if p < 0.001 else f"= {p:.3f}"
 
 
+def _comparison_text(test: dict) -> str:
+    return f"{comparison_method(test)}: p {_p_text(test['p'])}, {VERDICTS[test['verdict']]}"
+
+
 def where_vgdp_does_not_win(report: dict, study_complete: bool = True) -> list[str]:
-    """One line per cell where another policy's success is at least VGDP's, with Fisher's exact p of the two (at
-    p ≥ 0.05 the episodes do not resolve the difference); while cells are still missing (``study_complete``
-    false) a clean sheet is said to hold only for the cells measured so far."""
+    """One line per cell where another policy's success is at least VGDP's, with the test that fits how the two
+    were run (:mod:`~lerobot_vgdp.study.comparisons`); while cells are still missing (``study_complete`` false) a
+    clean sheet is said to hold only for the cells measured so far."""
     pairs = _against_vgdp(report)
     if not pairs:
         return ["- no other policy has been measured in a cell of VGDP's yet."]
-    losses = [f"- {task} L{level} {split.upper()}: **{policy} {cell['pc_success']:.0f} %** ≥ {reference} "
-              f"{own['pc_success']:.0f} % (Fisher p {_p_text(p)}: "
-              f"{'a clear difference' if p < SIGNIFICANCE else 'not resolved by these episodes'})"
-              for policy, reference, task, level, split, cell, own, p in pairs
-              if cell["pc_success"] >= own["pc_success"]]
+    losses = [f"- {task} L{level} {split.upper()}: **{policy} {test['success'][0]:.0f} %** ≥ {reference} "
+              f"{test['success'][1]:.0f} % ({_comparison_text(test)})"
+              for policy, reference, task, level, split, test in pairs if test["success"][0] >= test["success"][1]]
     scope = "in this study" if study_complete else "in the cells measured so far"
     return losses or [f"- nowhere {scope}: {_vgdp_policy(report)} has the highest success in every cell."]
 
 
-def unresolved_vgdp_leads(report: dict) -> list[str]:
-    """The cells where VGDP is ahead of another policy but Fisher's p is at least 0.05, in one line."""
-    leads = [f"{reference} over {policy} in {task} L{level} {split.upper()} ({own['pc_success']:.0f} vs "
-             f"{cell['pc_success']:.0f} %, p = {p:.2f})"
-             for policy, reference, task, level, split, cell, own, p in _against_vgdp(report)
-             if p >= SIGNIFICANCE and own["pc_success"] > cell["pc_success"]]
-    if not leads:
-        return []
-    return [f"- VGDP leads: {'; '.join(leads)}, but at Fisher p ≥ {SIGNIFICANCE} the episodes per cell do not "
-            "resolve these differences."]
+def vgdp_leads(report: dict) -> list[str]:
+    """The cells where VGDP is ahead of another policy, each with its test."""
+    return [f"- {task} L{level} {split.upper()}: **{reference} {test['success'][1]:.0f} %** > {policy} "
+            f"{test['success'][0]:.0f} % ({_comparison_text(test)})"
+            for policy, reference, task, level, split, test in _against_vgdp(report)
+            if test["success"][1] > test["success"][0]]
 
 
 def vgdp_standing(report: dict, pending: list[str]) -> list[str]:
     """Where VGDP does not win, and its leads that the episodes cannot resolve."""
+    leads = vgdp_leads(report)
     return ["**Where VGDP does not win** (another policy's success is at least VGDP's):", "",
-            *where_vgdp_does_not_win(report, study_complete=not pending), *unresolved_vgdp_leads(report), ""]
+            *where_vgdp_does_not_win(report, study_complete=not pending), "",
+            *(["**Where VGDP leads**:", "", *leads, ""] if leads else [])]
 
 
 def _setup_lines(report: dict, preset: str, output_dir: str, page: str) -> list[str]:
@@ -164,7 +165,8 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += [*cross_level_table(report), *noisy_depth_table(report), *vgdp_standing(report, pending)]
-    lines += [*seed_table(report), *comparisons_table(report), *reliance_table(report), *condition_scale_table(report),
+    lines += [*seed_table(report), *comparisons_table(report), *curve_tables(report), *reliance_table(report),
+              *condition_scale_table(report),
               *reliance_over_training_table(report), *training_table(report)]
     if pending:
         lines += [f"**Study in progress**: {len(pending)} cells have no result yet ({', '.join(pending)}).", ""]

@@ -24,7 +24,7 @@ that silently average different sets of cells; a missing cell shows as ``—`` a
 import json
 import statistics
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from lerobot_vgdp.constants import MODALITY_DROPOUT_P, SPLITS, TASK_NAMES
@@ -32,6 +32,8 @@ from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically, write_json_a
 from lerobot_vgdp.study.comparisons import pairwise_tests, pool_seeds
 from lerobot_vgdp.study.figures import write_plots
 from lerobot_vgdp.study.layout import (
+    CELL_INFO,
+    CHECKPOINT_STEP_DIR,
     EVAL_INFO,
     RELIANCE_BY_STEP_DIR,
     RELIANCE_RESULT,
@@ -60,6 +62,10 @@ class CellResult:
         pc_success: Success rate in percent (``overall.pc_success`` of ``eval_info.json``).
         n_episodes: Episodes evaluated (``overall.n_episodes``).
         seed: Training seed of the checkpoint, None for the study's base seed (or a cell of given checkpoints).
+        outcomes: Success (1) or not (0) of each episode, in episode order (empty where not recorded).
+        eval_seed: Seed of the first evaluation episode: cells of one ``eval_seed`` ran on the same scenes.
+        step: Training step of the checkpoint where it is a learning curve's earlier point (``step-<s>/``); None
+            for the run's last checkpoint.
     """
 
     policy: str
@@ -69,19 +75,42 @@ class CellResult:
     pc_success: float
     n_episodes: int
     seed: int | None = None
+    outcomes: tuple[int, ...] = ()
+    eval_seed: int | None = None
+    step: int | None = None
+
+
+def _episode_outcomes(info: dict) -> tuple[int, ...]:
+    """Each episode's success from LeRobot's ``per_task`` metrics (one task per evaluation here)."""
+    tasks = info.get("per_task") or []
+    return tuple(int(bool(value)) for task in tasks for value in task.get("metrics", {}).get("successes", []))
+
+
+def _evaluation_seed(path: Path, info: dict) -> int | None:
+    """The first episode's seed: a preset's ``vgdp_study`` record, or the ``cell.json`` of a given checkpoint's."""
+    if "vgdp_study" in info:
+        return info["vgdp_study"].get("seed")
+    cell = path.parent / CELL_INFO
+    return json.loads(cell.read_text()).get("seed") if cell.is_file() else None
 
 
 def load_results(runs_dir: str | Path) -> list[CellResult]:
     """Reads every ``<split>/eval_info.json`` of every run folder (:mod:`~lerobot_vgdp.study.layout`) under
-    ``runs_dir``; a cell with depth noise is policy ``<policy>+<noise>``."""
+    ``runs_dir``, and those of its learning curve's earlier checkpoints; a cell with depth noise is policy
+    ``<policy>+<noise>``."""
     results = []
     for directory in all_run_dirs(runs_dir):
         policy, task, level, noise, seed = parse_run_dir(directory)
-        for path in sorted(directory.glob(f"*/{EVAL_INFO}")):
-            overall = json.loads(path.read_text())["overall"]
+        curve = sorted(directory.glob(f"{CHECKPOINT_STEP_DIR}*/*/{EVAL_INFO}"))
+        for path in [*sorted(directory.glob(f"*/{EVAL_INFO}")), *curve]:
+            step = path.parent.parent.name.removeprefix(CHECKPOINT_STEP_DIR) if path in curve else None
+            info = json.loads(path.read_text())
+            outcomes = _episode_outcomes(info)
             results.append(CellResult(
                 policy=policy_label(policy, noise), task=task, level=level, split=path.parent.name,
-                pc_success=float(overall["pc_success"]), n_episodes=int(overall["n_episodes"]), seed=seed,
+                pc_success=float(info["overall"]["pc_success"]), n_episodes=int(info["overall"]["n_episodes"]),
+                seed=seed, outcomes=outcomes if len(outcomes) == int(info["overall"]["n_episodes"]) else (),
+                eval_seed=_evaluation_seed(path, info), step=None if step is None else int(step),
             ))
     return results
 
@@ -273,8 +302,10 @@ def build_report(results: Sequence[CellResult], runs: Sequence[RunRecord] = ()) 
     if not results:
         raise ValueError("No study results to report: no eval_info.json found under the study's runs folder.")
     base_seeds = {(run.train or {}).get("seed") for run in runs if run.seed is None} - {None}
-    by_seed = list(results)
-    results, seed_rows = pool_seeds(by_seed, base_seeds.pop() if len(base_seeds) == 1 else None)
+    base_seed = base_seeds.pop() if len(base_seeds) == 1 else None
+    by_seed = [result for result in results if result.step is None]
+    curve_points = [result for result in results if result.step is not None]
+    results, seed_rows = pool_seeds(by_seed, base_seed)
     seen = {(r.policy, r.task, r.level, r.split): r for r in results}
     policies = sorted({r.policy for r in results})
     tasks = _ordered_tasks(r.task for r in results)
@@ -296,16 +327,47 @@ def build_report(results: Sequence[CellResult], runs: Sequence[RunRecord] = ()) 
         {"policy": p, "task": t, "level": lv, "split": s}
         for p in policies for t in tasks for lv in levels for s in splits if (p, t, lv, s) not in seen
     ]
-    report["cells"] = [asdict(r) for r in results]
+    report["cells"] = [_cell_record(r) for r in results]
     if len(results) != len(by_seed):
-        report["cells_by_seed"] = [asdict(r) for r in by_seed]
+        report["cells_by_seed"] = [_cell_record(r) for r in by_seed]
     report["seeds"] = seed_rows
-    report["comparisons"] = pairwise_tests(results)
+    report["comparisons"] = pairwise_tests(by_seed)
+    if curve_points:
+        report["curves"] = learning_curves(curve_points, by_seed, runs, base_seed)
     if set(SPLITS) <= set(splits):
         report["fig1"] = _fig1(report)
     report["runs"] = [_run_summary(record) for record in runs]
     report["reliance"] = {run["key"]: run["reliance"] for run in report["runs"] if "reliance" in run}
     return report
+
+
+def learning_curves(points: Sequence[CellResult], finals: Sequence[CellResult], runs: Sequence[RunRecord],
+                    base_seed: int | None) -> dict:
+    """Success against the training step of every cell with a learning curve (its earlier checkpoints' ``points``
+    and its last checkpoint among ``finals``, at the run's steps), seeds pooled per step, and the pairwise
+    comparisons at each step."""
+    trained = {(run.policy, run.task, run.level, run.seed): (run.train or {}).get("steps") for run in runs}
+    curved = {(p.policy, p.task, p.level, p.split) for p in points}
+    ends = [replace(cell, step=trained.get((cell.policy, cell.task, cell.level, cell.seed)))
+            for cell in finals if (cell.policy, cell.task, cell.level, cell.split) in curved]
+    cells = [*points, *(cell for cell in ends if cell.step is not None)]
+    rows: dict[tuple, list] = {}
+    for step in sorted({cell.step for cell in cells}):
+        for pooled in pool_seeds([cell for cell in cells if cell.step == step], base_seed)[0]:
+            rows.setdefault((pooled.policy, pooled.task, pooled.level, pooled.split), []).append(
+                {"step": step, "pc_success": pooled.pc_success, "n_episodes": pooled.n_episodes})
+    comparisons = [{**test, "step": step} for step in sorted({cell.step for cell in cells})
+                   for test in pairwise_tests([cell for cell in cells if cell.step == step])]
+    return {"cells": [{"policy": policy, "task": task, "level": level, "split": split, "points": found}
+                      for (policy, task, level, split), found in sorted(rows.items())],
+            "comparisons": comparisons}
+
+
+def _cell_record(result: CellResult) -> dict:
+    """A cell in ``report.json``: its numbers, without the episodes' outcomes (they stay in ``eval_info.json``)."""
+    record = asdict(result)
+    record.pop("outcomes")
+    return record
 
 
 def write_report(output_dir: str | Path, report: dict, runs: Sequence[RunRecord] = ()) -> list[Path]:

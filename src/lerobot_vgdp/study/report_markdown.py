@@ -8,6 +8,7 @@ modality reliance of every checkpoint and what each training cost. Nothing here 
 comes from the report dict, which comes from the files the study's tools wrote.
 """
 
+from lerobot_vgdp.study.comparisons import VERDICTS
 from lerobot_vgdp.study.markdown import (
     dispersion,
     markdown_table,
@@ -142,18 +143,22 @@ def baseline_lines(report: dict) -> list[str]:
 
 
 def comparisons_table(report: dict) -> list[str]:
-    """Fisher's exact test for each pair of policies of a task × level × split (pooled seeds)."""
+    """Every pair of policies of a task × level × split, by the test that fits how they were run."""
     tests = report.get("comparisons") or []
     if not tests:
         return []
     body = [[test["task"], f"L{test['level']} {test['split'].upper()}",
              f"{test['policies'][0]} {test['success'][0]:.0f} vs {test['policies'][1]} {test['success'][1]:.0f}",
-             f"{test['episodes'][0]} / {test['episodes'][1]}", f"{test['p_fisher']:.3f}",
-             "yes" if test["p_fisher"] < 0.05 else "no"] for test in tests]
-    header = ["task", "cell", "success (%)", "episodes", "Fisher p (two-sided)", "p < 0.05"]
+             f"{test['seeds'][0]} / {test['seeds'][1]}", number(test.get("p_scene"), 3),
+             number(test.get("p_seeds"), 3), number(test.get("p_fisher"), 3), VERDICTS[test["verdict"]]]
+            for test in tests]
+    header = ["task", "cell", "success (%)", "seeds", "p by scene", "p by seed (Welch)", "p Fisher", "verdict"]
     return ["### Pairwise comparisons", "",
-            "Fisher's exact test on the episode counts: the probability of counts at least this uneven if both "
-            "policies were equally good. With 50 episodes a side, a difference of ~20 points is what p < 0.05 needs.",
+            "Every checkpoint is evaluated on the same scenes, so two cells are compared scene by scene (exact "
+            "sign-flip test of the per-scene differences, each side averaged over its seeds), and where both sides "
+            "have two seeds or more also by Welch's t test on the seeds' rates; Fisher's exact test on pooled counts "
+            "only where the scenes differ. The verdict follows the largest p of those; with one training seed on a "
+            "side it speaks for these checkpoints only (src/lerobot_vgdp/study/comparisons.py).",
             "", *markdown_table(header, body)]
 
 
@@ -236,6 +241,28 @@ def reliance_over_training_table(report: dict) -> list[str]:
             "(start)` up to `demonstrated (start)`.", "", *markdown_table(header, rows)]
 
 
+def curve_tables(report: dict) -> list[str]:
+    """Success at each evaluated checkpoint of every learning curve, and each pair of policies compared there."""
+    curves = report.get("curves")
+    if not curves:
+        return []
+    steps = sorted({point["step"] for cell in curves["cells"] for point in cell["points"]})
+    body = [[cell["policy"], cell["task"], f"L{cell['level']} {cell['split'].upper()}",
+             *(success_with_interval(found.get(step)) for step in steps)]
+            for cell in curves["cells"] if (found := {point["step"]: point for point in cell["points"]})]
+    tests = [[test["task"], f"L{test['level']} {test['split'].upper()}", str(test["step"]),
+              f"{test['policies'][0]} {test['success'][0]:.0f} vs {test['policies'][1]} {test['success'][1]:.0f}",
+              f"{test['seeds'][0]} / {test['seeds'][1]}", number(test["p"], 3), VERDICTS[test["verdict"]]]
+             for test in curves["comparisons"]]
+    return ["### Learning curves", "",
+            "Success % (95 % interval) of one training's checkpoints, each evaluated on the same episodes as the "
+            "last. A checkpoint of a long run is not a run of that many steps: its learning rate still follows the "
+            "cosine schedule of the whole run, so the first column does not repeat a 1500-step study's cells.", "",
+            *markdown_table(["policy", "task", "cell", *(f"step {step}" for step in steps)], body),
+            "Each pair of policies at each step (the tests of the pairwise comparisons):", "",
+            *markdown_table(["task", "cell", "step", "success (%)", "seeds", "p", "verdict"], tests)]
+
+
 def training_table(report: dict) -> list[str]:
     runs = [run for run in report.get("runs", []) if run.get("steps")]
     if not runs:
@@ -257,7 +284,8 @@ def report_markdown(report: dict) -> str:
     ]
     for task in report["tasks"]:
         lines += table_v(report, task)
-    lines += [*baseline_lines(report), *code_marks_lines(report), *seed_table(report), *comparisons_table(report)]
+    lines += [*baseline_lines(report), *code_marks_lines(report), *seed_table(report), *comparisons_table(report),
+              *curve_tables(report)]
     lines += ["## Summary (Table I)", "", *summary_table(report), *cross_task_table(report), *cross_level_table(report),
               *noisy_depth_table(report),
               *fig1_table(report), *reliance_table(report), *condition_scale_table(report),
