@@ -123,3 +123,38 @@ def test_the_curves_preset_is_cpu_robustness_trained_8x_longer_with_its_checkpoi
         "vgdp/close_box/L2/depth_noise-realsense/seed1000", "dp3/close_box/L2/depth_noise-realsense/seed1000",
         "dp/press_red_button/L2/seed1000"]
     assert all(curves.curve_steps(run) == (1500, 3000, 6000) for run in runs)
+
+
+def write_eval(folder, successes: list[int]) -> None:
+    folder.mkdir(parents=True)
+    info = {"overall": {"pc_success": 100 * sum(successes) / len(successes), "n_episodes": len(successes)},
+            "per_task": [{"metrics": {"successes": [bool(s) for s in successes]}}],
+            "vgdp_study": {"seed": 1000000}}
+    (folder / "eval_info.json").write_text(json.dumps(info))
+
+
+def test_the_report_reads_a_curve_as_one_more_axis_and_compares_the_policies_at_each_step(tmp_path):
+    from lerobot_vgdp.study.report import build_report, load_results, load_runs
+    from lerobot_vgdp.study.report_markdown import report_markdown
+
+    runs = tmp_path / "runs"
+    # vgdp learns late (1 of 10 scenes at step 2, all ten at 8); dp succeeds on the first 5 scenes throughout
+    for policy, by_step in {"vgdp": {2: 1, 4: 5, None: 10}, "dp": {2: 5, 4: 5, None: 5}}.items():
+        run = runs / policy / "close_box" / "level0"
+        for step, successes in by_step.items():
+            folder = run if step is None else run / f"step-{step}"
+            write_eval(folder / "iid", [1] * successes + [0] * (10 - successes))
+        (run / "train.json").write_text(json.dumps({"run_id": policy, "steps": 8, "seed": 1000}))
+    results = load_results(runs)
+    assert sorted((r.policy, r.step) for r in results if r.step) == [("dp", 2), ("dp", 4), ("vgdp", 2), ("vgdp", 4)]
+    report = build_report(results, load_runs(runs))
+    assert {c["policy"]: c["pc_success"] for c in report["cells"]} == {"vgdp": 100.0, "dp": 50.0}  # last only
+    curves = {cell["policy"]: [(p["step"], p["pc_success"]) for p in cell["points"]]
+              for cell in report["curves"]["cells"]}
+    assert curves == {"vgdp": [(2, 10.0), (4, 50.0), (8, 100.0)], "dp": [(2, 50.0), (4, 50.0), (8, 50.0)]}
+    by_step = {test["step"]: test for test in report["curves"]["comparisons"]}
+    assert sorted(by_step) == [2, 4, 8] and by_step[4]["p_scene"] == 1.0
+    assert by_step[8]["p_scene"] == pytest.approx(2 / 2**5)  # five discordant scenes, all vgdp's
+    markdown = report_markdown(report)
+    assert "### Learning curves" in markdown
+    assert "| vgdp | close_box | L0 IID | 10 (2–40) | 50 (24–76) | 100 (72–100) |" in markdown

@@ -1,11 +1,16 @@
-"""The study report's plots (matplotlib, PNG): success per policy, Fig. 1, training loss, modality reliance (of
-the final checkpoints, and over training).
+"""The study report's plots (matplotlib, PNG): success per policy, Fig. 1, learning curves, training loss, modality
+reliance (of the final checkpoints, and over training).
 
-Each function draws from the report dict (and, for the loss curves, the runs' ``train.json`` records) and
-writes one PNG atomically; it returns the path, or None when the study has nothing to draw for it yet.
+Each ``*_figure`` function draws from the report dict (and, for the loss curves, the runs' ``train.json`` records)
+and returns the figure, or None when the study has nothing to draw for it yet; :func:`write_plots` saves them
+atomically. Plots with several runs are small multiples, one panel per task × level (× depth noise, × split), and
+each policy keeps one colour in every plot, so a figure needs one legend entry per policy however many runs, seeds
+or steps it shows.
 """
 
 import io
+import math
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
@@ -13,24 +18,55 @@ import matplotlib
 matplotlib.use("Agg")  # headless: never open a window
 
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically  # noqa: E402
+from lerobot_vgdp.study.layout import policy_and_noise  # noqa: E402
 from lerobot_vgdp.study.markdown import wilson_interval  # noqa: E402
 
 PLOTS_DIR = "plots"
 BRANCH_COLORS = {"rgb": "tab:red", "geometry": "tab:blue", "vision": "tab:purple", "state": "tab:gray"}
+POLICY_COLORS = {"vgdp": "tab:red", "dp": "tab:blue", "dp3": "tab:green", "vgdp_no_dropout": "tab:orange"}
+PANEL_COLUMNS = 4
 
 
-def _save(figure: plt.Figure, path: Path) -> Path:
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
-    plt.close(figure)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomically(path, buffer.getvalue())
-    return path
+def policy_color(policy: str, policies: list[str]) -> str:
+    """One colour per policy (a noisy-depth run takes its policy's): the paper's four fixed, others in order."""
+    base = policy_and_noise(policy)[0]
+    others = sorted({policy_and_noise(p)[0] for p in policies} - set(POLICY_COLORS))
+    return POLICY_COLORS.get(base) or f"C{4 + others.index(base) % 6}"
 
 
-def success_plot(report: dict, path: Path) -> Path:
+def _panel_title(task: str, level: int, noise: str, split: str | None = None) -> str:
+    return " ".join([task, f"L{level}", *([] if noise == "none" else [f"{noise} depth"]),
+                     *([] if split is None else [split.upper()])])
+
+
+def _panels(titles: list[str], width: float = 3.0, height: float = 2.6) -> tuple[plt.Figure, dict[str, plt.Axes]]:
+    """A grid of panels, one per title, at most ``PANEL_COLUMNS`` a row; unused grid places are hidden."""
+    columns = min(PANEL_COLUMNS, len(titles))
+    rows = math.ceil(len(titles) / columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(width * columns, height * rows), squeeze=False)
+    flat = [axis for row in axes for axis in row]
+    for axis in flat[len(titles):]:
+        axis.set_visible(False)
+    for axis, title in zip(flat, titles, strict=False):
+        axis.set_title(title, fontsize="small")
+    return figure, dict(zip(titles, flat, strict=False))
+
+
+def _policy_legend(figure: plt.Figure, policies: list[str], all_policies: list[str]) -> None:
+    """One entry per policy, above the panels."""
+    handles = [Line2D([], [], color=policy_color(p, all_policies), linewidth=3) for p in policies]
+    figure.legend(handles, policies, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(len(policies), 6),
+                  fontsize="small", frameon=False)
+
+
+def _base_policies(policies) -> list[str]:
+    return list(dict.fromkeys(policy_and_noise(p)[0] for p in policies))
+
+
+def success_figure(report: dict) -> plt.Figure:
     """Grouped bars: success per policy at each level × split with 95 % Wilson intervals, one panel per task."""
     tasks, columns = report["tasks"], [(lv, s) for lv in report["levels"] for s in report["splits"]]
     cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
@@ -46,23 +82,26 @@ def success_plot(report: dict, path: Path) -> Path:
             errors = [[v - low for v, (low, _) in zip(values, intervals, strict=True)],
                       [high - v for v, (_, high) in zip(values, intervals, strict=True)]]
             positions = [column + (index - (len(policies) - 1) / 2) * width for column in range(len(columns))]
-            axis.bar(positions, values, width, yerr=errors, capsize=2, label=policy)
+            hatch = "//" if policy_and_noise(policy)[1] != "none" else None
+            axis.bar(positions, values, width, yerr=errors, capsize=2, color=policy_color(policy, policies),
+                     hatch=hatch, edgecolor="white" if hatch else None, label=policy)
         axis.set_xticks(range(len(columns)), [f"L{level} {split.upper()}" for level, split in columns])
         axis.set_ylim(0, 100)
         axis.set_title(task)
         axis.set_ylabel("success (%)")
-    axes[0][-1].legend(fontsize="small", loc="upper right")
-    return _save(figure, path)
+    figure.legend(*axes[0][0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                  ncol=min(len(policies), 4), fontsize="small", frameon=False)
+    return figure
 
 
-def fig1_plot(report: dict, path: Path) -> Path | None:
+def fig1_figure(report: dict) -> plt.Figure | None:
     """Paper Fig. 1: mean success at the highest level (x) against its IID−OOD gap (y), one point per policy."""
     points = report.get("fig1", {}).get("points")
     if not points:
         return None
     figure, axis = plt.subplots(figsize=(4.2, 3.4))
     for policy, point in points.items():
-        axis.scatter(point["mean_success"], point["iid_ood_gap"], s=40)
+        axis.scatter(point["mean_success"], point["iid_ood_gap"], s=40, color=policy_color(policy, list(points)))
         axis.annotate(policy, (point["mean_success"], point["iid_ood_gap"]), textcoords="offset points",
                       xytext=(4, 4), fontsize="small")
     axis.axhline(0, color="black", linewidth=0.5)
@@ -70,81 +109,137 @@ def fig1_plot(report: dict, path: Path) -> Path | None:
     axis.set_xlabel(f"L{report['fig1']['level']} success, mean of IID and OOD (%)")
     axis.set_ylabel("IID − OOD success gap (pp)")
     axis.set_title("better: right and low")
-    return _save(figure, path)
+    return figure
 
 
-def loss_plot(train_records: dict[str, dict], path: Path) -> Path | None:
-    """Training loss against step, one line per run (``policy/task/L<level>`` → train.json content)."""
-    curves = {name: record["loss_curve"] for name, record in train_records.items() if record.get("loss_curve")}
+def curve_figure(report: dict) -> plt.Figure | None:
+    """Success against the training step with 95 % intervals, one panel per task × level × split."""
+    curves = (report.get("curves") or {}).get("cells")
     if not curves:
         return None
-    figure, axis = plt.subplots(figsize=(5.5, 3.4))
-    for name, curve in curves.items():
-        axis.plot([p["step"] for p in curve], [p["loss"] for p in curve], label=name, linewidth=1)
-    axis.set_yscale("log")
-    axis.set_xlabel("step")
-    axis.set_ylabel("diffusion loss (log)")
-    axis.legend(fontsize="x-small")
-    return _save(figure, path)
+    policies = [cell["policy"] for cell in curves]
+    titles = list(dict.fromkeys(_panel_title(c["task"], c["level"], policy_and_noise(c["policy"])[1], c["split"])
+                                for c in curves))
+    figure, axes = _panels(titles)
+    for cell in curves:
+        axis = axes[_panel_title(cell["task"], cell["level"], policy_and_noise(cell["policy"])[1], cell["split"])]
+        steps, values = [p["step"] for p in cell["points"]], [p["pc_success"] for p in cell["points"]]
+        low, high = zip(*(wilson_interval(p["pc_success"], p["n_episodes"]) for p in cell["points"]), strict=True)
+        color = policy_color(cell["policy"], policies)
+        axis.fill_between(steps, low, high, color=color, alpha=0.15, linewidth=0)
+        axis.plot(steps, values, "o-", color=color)
+    for axis in axes.values():
+        axis.set_xscale("log", base=2)
+        axis.set_ylim(0, 100)
+        axis.set_xlabel("training step", fontsize="small")
+        axis.set_ylabel("success (%)", fontsize="small")
+    _policy_legend(figure, _base_policies(policies), policies)
+    figure.tight_layout()
+    return figure
 
 
-def reliance_plot(report: dict, path: Path) -> Path | None:
-    """Bars of RGB / geometry / all-camera / state reliance per run, with the noise-draw change as a black tick."""
+def loss_figure(report: dict, train_records: dict[str, dict]) -> plt.Figure | None:
+    """Training loss against step, one panel per task × level × depth noise, one colour per policy (its seeds
+    alike)."""
+    runs = [run for run in report.get("runs", []) if (train_records.get(run["key"]) or {}).get("loss_curve")]
+    if not runs:
+        return None
+    policies = [run["policy"] for run in runs]
+    title = {run["key"]: _panel_title(run["task"], run["level"], policy_and_noise(run["policy"])[1]) for run in runs}
+    figure, axes = _panels(list(dict.fromkeys(title.values())))
+    for run in runs:
+        curve = train_records[run["key"]]["loss_curve"]
+        axes[title[run["key"]]].plot([p["step"] for p in curve], [p["loss"] for p in curve], linewidth=0.8,
+                                     color=policy_color(run["policy"], policies), alpha=0.8)
+    for axis in axes.values():
+        axis.set_yscale("log")
+        axis.set_xlabel("step", fontsize="small")
+        axis.set_ylabel("diffusion loss (log)", fontsize="small")
+    _policy_legend(figure, _base_policies(policies), policies)
+    figure.tight_layout()
+    return figure
+
+
+def reliance_figure(report: dict) -> plt.Figure | None:
+    """Horizontal bars of RGB / geometry / all-camera / state reliance per run (one row each, so the labels never
+    overlap), with the noise-draw change as a black tick."""
     runs = [run for run in report.get("runs", []) if "reliance" in run]
     if not runs:
         return None
-    figure, axis = plt.subplots(figsize=(1.5 + 0.9 * len(runs), 3.4))
-    width = 0.2
-    for offset, branch in zip((-1.5 * width, -0.5 * width, 0.5 * width, 1.5 * width), BRANCH_COLORS, strict=True):
+    figure, axis = plt.subplots(figsize=(6.0, 1.0 + 0.45 * len(runs)))
+    height = 0.2
+    for offset, branch in zip((-1.5 * height, -0.5 * height, 0.5 * height, 1.5 * height), BRANCH_COLORS, strict=True):
         values = [float("nan") if run["reliance"].get(branch) is None else run["reliance"][branch] for run in runs]
         label = "all camera" if branch == "vision" else branch
-        axis.bar([i + offset for i in range(len(runs))], values, width, label=label, color=BRANCH_COLORS[branch])
-    axis.scatter(range(len(runs)), [run["reliance"]["noise"] for run in runs], marker="_", s=500, color="black",
+        axis.barh([i + offset for i in range(len(runs))], values, height, label=label, color=BRANCH_COLORS[branch])
+    axis.scatter([run["reliance"]["noise"] for run in runs], range(len(runs)), marker="|", s=300, color="black",
                  label="noise draw", zorder=3)
-    axis.set_xticks(range(len(runs)), [f"{run['policy']}\nL{run['level']}" for run in runs], fontsize="small")
-    axis.set_ylabel("RMS action change (normalized)")
-    axis.legend(fontsize="x-small")
-    return _save(figure, path)
+    labels = [f"{run['policy']} {run['task']} L{run['level']}" + ("" if run.get("seed") is None else
+                                                                  f" seed {run['seed']}") for run in runs]
+    axis.set_yticks(range(len(runs)), labels, fontsize="x-small")
+    axis.invert_yaxis()
+    axis.set_xlabel("RMS action change when the branch is removed (normalized)")
+    axis.legend(fontsize="x-small", loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=5, frameon=False)
+    return figure
 
 
-def reliance_over_training_plot(report: dict, path: Path) -> Path | None:
-    """Per run, the camera's effect on the opening chunk (solid) and the noise-draw change there (dashed) against
-    the training step, with the demonstrated spread of the openings (dotted)."""
+def reliance_over_training_figure(report: dict) -> plt.Figure | None:
+    """Per task × level × depth noise, the camera's effect on the opening chunk (solid) and the noise-draw change
+    there (dashed) of each policy against the training step, and the demonstrated spread of the openings (grey)."""
     runs = [run for run in report.get("runs", []) if run.get("reliance_over_training")]
     if not runs:
         return None
-    figure, axis = plt.subplots(figsize=(5.2, 3.4))
-    for index, run in enumerate(runs):
-        points = [p for p in run["reliance_over_training"] if p.get("at_episode_start")]
+    policies = [run["policy"] for run in runs]
+    title = {run["key"]: _panel_title(run["task"], run["level"], policy_and_noise(run["policy"])[1]) for run in runs}
+    figure, axes = _panels(list(dict.fromkeys(title.values())))
+    for run in runs:
+        axis, color = axes[title[run["key"]]], policy_color(run["policy"], policies)
+        points = [p["at_episode_start"] | {"step": p["step"]} for p in run["reliance_over_training"]
+                  if p.get("at_episode_start")]
         steps = [p["step"] for p in points]
-        color, name = f"C{index}", f"{run['policy']} L{run['level']}"
-        axis.plot(steps, [p["at_episode_start"]["vision"] for p in points], "o-", color=color,
-                  label=f"{name}: all camera")
-        axis.plot(steps, [p["at_episode_start"]["noise"] for p in points], "s--", color=color,
-                  label=f"{name}: noise draw")
-        axis.plot(steps, [p["at_episode_start"]["demonstrated"] for p in points], ":", color=color,
-                  label=f"{name}: demonstrated")
-    axis.set_xlabel("training step")
-    axis.set_ylabel("RMS change of the opening chunk")
-    axis.legend(fontsize="xx-small", ncol=2)
-    return _save(figure, path)
+        axis.plot(steps, [p["vision"] for p in points], "o-", color=color, markersize=3)
+        axis.plot(steps, [p["noise"] for p in points], "--", color=color, linewidth=0.8)
+        axis.plot(steps, [p["demonstrated"] for p in points], "-", color="0.6", linewidth=2, zorder=0)
+    for axis in axes.values():
+        axis.set_xlabel("training step", fontsize="small")
+        axis.set_ylabel("RMS change of the opening", fontsize="small")
+    _policy_legend(figure, _base_policies(policies), policies)
+    figure.suptitle("solid: camera removed · dashed: another noise draw · grey: demonstrated spread",
+                    fontsize="x-small", y=0.0, va="top")
+    figure.tight_layout()
+    return figure
+
+
+def _save(figure: plt.Figure, path: Path) -> None:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
+    plt.close(figure)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomically(path, buffer.getvalue())
+
+
+def figures(report: dict, train_records: dict[str, dict]) -> dict[str, Callable[[], plt.Figure | None]]:
+    """Every plot of the report by file name, each drawn when called."""
+    return {
+        "success.png": lambda: success_figure(report),
+        "fig1_success_vs_gap.png": lambda: fig1_figure(report),
+        "learning_curves.png": lambda: curve_figure(report),
+        "training_loss.png": lambda: loss_figure(report, train_records),
+        "reliance.png": lambda: reliance_figure(report),
+        "reliance_over_training.png": lambda: reliance_over_training_figure(report),
+    }
 
 
 def write_plots(report: dict, train_records: dict[str, dict], output_dir: Path) -> list[Path]:
     """Every plot of the report into ``output_dir/plots``; returns the paths written. A plot the report has no
     data for any more (e.g. a cell removed for re-evaluation) is deleted, so no stale figure outlives its data."""
     folder = Path(output_dir) / PLOTS_DIR
-    drawings = {
-        "success.png": lambda path: success_plot(report, path),
-        "fig1_success_vs_gap.png": lambda path: fig1_plot(report, path),
-        "training_loss.png": lambda path: loss_plot(train_records, path),
-        "reliance.png": lambda path: reliance_plot(report, path),
-        "reliance_over_training.png": lambda path: reliance_over_training_plot(report, path),
-    }
     written = []
-    for name, draw in drawings.items():
-        if draw(folder / name) is not None:
-            written.append(folder / name)
-        else:
+    for name, draw in figures(report, train_records).items():
+        figure = draw()
+        if figure is None:
             (folder / name).unlink(missing_ok=True)
+            continue
+        _save(figure, folder / name)
+        written.append(folder / name)
     return written
