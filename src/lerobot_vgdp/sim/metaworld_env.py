@@ -60,6 +60,8 @@ class MetaworldRGBDEnv(gym.Env):
         episode_length: Steps before truncation, at most Meta-World's 500.
         render_mode: Only ``"rgb_array"``.
         video_size: Square side of the ``render()`` frames; None = the observation image itself.
+        render_images: False skips rendering (the images stay all zeros) for uses that need only the state, such
+            as measuring the experts' success.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
@@ -67,7 +69,7 @@ class MetaworldRGBDEnv(gym.Env):
     def __init__(self, task: str = "box-close-v3", image_size: int = 128,
                  camera_position: tuple[float, float, float] = DP3_CAMERA_POSITION,
                  episode_length: int = MAX_EPISODE_STEPS, render_mode: str = "rgb_array",
-                 video_size: int | None = None):
+                 video_size: int | None = None, render_images: bool = True):
         self.task = canonical_task(task)
         if not (isinstance(episode_length, int) and 1 <= episode_length <= MAX_EPISODE_STEPS):
             raise ValueError(
@@ -85,6 +87,7 @@ class MetaworldRGBDEnv(gym.Env):
         self.model.cam_pos[self.model.camera(CAMERA).id] = camera_position
         mujoco.mj_forward(self.model, self.data)  # the moved camera's pose is current before the first reset
         self.image_size, self.video_size, self.render_mode = image_size, video_size, render_mode
+        self.render_images = render_images
         self.max_episode_steps = episode_length
         self.task_description = task_description(self.task)
         self.camera = MujocoRgbdRenderer(self.model, image_size, image_size, CAMERA, VISIBLE_GEOM_GROUPS)
@@ -96,6 +99,7 @@ class MetaworldRGBDEnv(gym.Env):
         })
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         self._rgb = np.zeros((image_size, image_size, 3), dtype=np.uint8)
+        self._blank_depth = np.zeros((image_size, image_size), dtype=np.float32)
         self._raw_observation: np.ndarray | None = None
         self._expert = None
         self.steps = 0
@@ -118,11 +122,13 @@ class MetaworldRGBDEnv(gym.Env):
         return self._observation(), {"is_success": False}
 
     def _observation(self) -> dict:
-        rgb, depth = self.camera.render_rgbd(self.data, mask_far_plane=True)
-        self._rgb = upright(rgb)
+        depth = self._blank_depth
+        if self.render_images:
+            rgb, depth = self.camera.render_rgbd(self.data, mask_far_plane=True)
+            self._rgb, depth = upright(rgb), upright(depth)
         return {
             "pixels": {CAMERA: self._rgb},
-            f"{CAMERA}_depth": upright(depth)[..., None],
+            f"{CAMERA}_depth": depth[..., None],
             "agent_pos": self._raw_observation[:4].astype(np.float32),
         }
 
