@@ -124,3 +124,24 @@ def test_the_committed_three_seed_cells_are_compared_by_scene_and_by_seed():
     assert test["p"] == test["p_seeds"] and test["verdict"] == "clear"
     one_seed = pairwise_tests([r for r in results if r.seed is None])[0]  # seed 1000 alone: 96 against 90
     assert one_seed["seeds"] == [1, 1] and "p_seeds" not in one_seed and one_seed["verdict"] == "unresolved"
+
+
+def test_code_states_group_runs_by_the_src_tree_of_their_commits():
+    import subprocess
+
+    from lerobot_vgdp.study.provenance import REPOSITORY, code_states
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(REPOSITORY), *args], capture_output=True, text=True).stdout.strip()
+
+    head = git("rev-parse", "HEAD")
+    last_src_change = git("rev-list", "--max-count=1", "HEAD", "--", "src")  # same src/ as HEAD
+    older = git("rev-parse", "--verify", "--quiet", f"{last_src_change}~1") if last_src_change else ""
+    if not head or not older:
+        pytest.skip("needs a git checkout with history")
+    states = code_states([{"key": "a", "commits": [head], "eval_commits": [last_src_change]},
+                          {"key": "b", "commits": [f"{older}+dirty"], "eval_commits": ["not recorded"]},
+                          {"key": "c", "commits": ["0" * 40], "eval_commits": [head]}])
+    assert [state["runs"] for state in states] == [["a", "c"], ["b"]]
+    assert states[0]["commits"] == sorted({head[:12], last_src_change[:12]}) and states[1]["commits"] == [older[:12]]
+    assert len(code_states([{"key": "a", "commits": [head], "eval_commits": [last_src_change]}])) == 1

@@ -35,7 +35,7 @@ from lerobot_vgdp.study.layout import RESULTS_DIR, RUNS_DIR, STUDY_FILE
 from lerobot_vgdp.study.preset import PresetError, StudyPreset, load_preset
 from lerobot_vgdp.study.preset_study import PresetStudy, eval_result
 from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
-from lerobot_vgdp.study.provenance import code_marks, project_commit
+from lerobot_vgdp.study.provenance import code_marks, code_states, project_commit
 from lerobot_vgdp.study.readme import (
     begin_marker,
     end_marker,
@@ -154,6 +154,7 @@ def _report(output_dir: Path, readme: Path | None = None, preset: StudyPreset | 
     if baseline_runs or baseline_results:
         report["baseline"] = {"preset": preset.baseline.preset, "policies": list(preset.baseline.policies)}
     report["code_marks"] = code_marks(report["runs"])
+    report["code_states"] = code_states(report["runs"])
     written = write_report(output_dir, report, runs)
     print(report_markdown(report))
     if readme is not None:

@@ -121,3 +121,23 @@ def code_marks(runs: list[dict]) -> dict[str, list[str]]:
         if reasons:
             marks[run["key"]] = reasons
     return marks
+
+
+def code_states(runs: list[dict]) -> list[dict]:
+    """The versions of ``src/`` the runs of a report (``key``, ``commits``, ``eval_commits``) were trained and
+    evaluated on, each with its commits and runs: commits whose ``src/`` trees are equal are one state. One entry
+    means one code state behind every cell; a commit this repository does not hold is left out (``code_marks``
+    names it)."""
+    if not (REPOSITORY / ".git").exists() or shutil.which("git") is None:
+        return []
+    states: dict[str, dict] = {}
+    for run in runs:
+        for commit in sorted({c.removesuffix("+dirty") for c in (*run.get("commits", []), *run.get("eval_commits", []))
+                              if c != "not recorded"}):
+            tree = _git("rev-parse", f"{commit}:src")
+            if tree.returncode == 0:
+                state = states.setdefault(tree.stdout.strip(), {"src_tree": tree.stdout.strip()[:12], "commits": [],
+                                                                "runs": []})
+                state["commits"] = sorted({*state["commits"], commit[:12]})
+                state["runs"] = sorted({*state["runs"], run["key"]})
+    return list(states.values())

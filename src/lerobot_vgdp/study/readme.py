@@ -20,6 +20,7 @@ from lerobot_vgdp.study.provenance import hardware_summary
 from lerobot_vgdp.study.report_markdown import (
     baseline_lines,
     code_marks_lines,
+    code_states_lines,
     comparisons_table,
     condition_scale_table,
     curve_tables,
@@ -161,7 +162,7 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
     """The generated results section of a preset (with its markers), from a report of ``build_report``; ``pending``
     names the study's cells that have no result yet, ``page`` the file the section is written into."""
     lines = [begin_marker(preset), f"## {preset}", "", *_setup_lines(report, preset, output_dir, page),
-             *baseline_lines(report), *code_marks_lines(report)]
+             *baseline_lines(report), *code_marks_lines(report), *code_states_lines(report)]
     for task in report["tasks"]:
         lines += table_v(report, task)
     lines += [*cross_level_table(report), *noisy_depth_table(report), *vgdp_standing(report, pending)]
@@ -184,6 +185,9 @@ def readme_summary(report: dict, preset: str, output_dir: str, details: str, pen
     if marks:
         lines += [f"{len(marks)} of {len(report.get('runs', []))} runs are marked for uncertain code provenance "
                   f"(commits missing from the repository, or training and evaluation on different `src/`).", ""]
+    if len(report.get("code_states") or []) > 1:
+        lines += [f"The cells come from {len(report['code_states'])} versions of `src/` (listed in the full "
+                  "section).", ""]
     state = f"{len(pending)} cells not measured yet; " if pending else ""
     lines += [f"{state}how these were made, the other tables and every number: [{details}]({details}), "
               f"[`{output_dir}/report.md`]({output_dir}/report.md).", end_marker(preset, "summary")]

@@ -132,6 +132,17 @@ def code_marks_lines(report: dict) -> list[str]:
             *(f"- {key}: {'; '.join(reasons)}" for key, reasons in sorted(marks.items())), ""]
 
 
+def code_states_lines(report: dict) -> list[str]:
+    """Whether the study's cells come from one version of ``src/``; if not, which runs from which."""
+    states = report.get("code_states") or []
+    if len(states) < 2:
+        return []
+    return [f"**Code states**: the cells of this study come from {len(states)} versions of `src/` (commits whose "
+            "`src/` differ), so a difference between cells of different states also holds what the code changed and "
+            "the spread of a re-run:", "",
+            *(f"- `src/` of {', '.join(state['commits'])}: {', '.join(state['runs'])}" for state in states), ""]
+
+
 def baseline_lines(report: dict) -> list[str]:
     """Which policies are another preset's cells (``study/baseline.py``)."""
     baseline = report.get("baseline")
@@ -284,7 +295,8 @@ def report_markdown(report: dict) -> str:
     ]
     for task in report["tasks"]:
         lines += table_v(report, task)
-    lines += [*baseline_lines(report), *code_marks_lines(report), *seed_table(report), *comparisons_table(report),
+    lines += [*baseline_lines(report), *code_marks_lines(report), *code_states_lines(report), *seed_table(report),
+              *comparisons_table(report),
               *curve_tables(report)]
     lines += ["## Summary (Table I)", "", *summary_table(report), *cross_task_table(report), *cross_level_table(report),
               *noisy_depth_table(report),
