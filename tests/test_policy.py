@@ -327,22 +327,30 @@ def test_observations_of_another_shape_are_rejected_naming_key_expected_and_rece
         loaded(raw)
 
 
-def test_non_finite_observations_are_refused_at_inference_naming_the_key_and_depth_may_mark_invalid_pixels(tmp_path):
+def test_every_tensor_the_policy_reads_must_be_finite_naming_the_key_and_raw_depth_may_mark_invalid_pixels(tmp_path):
     from lerobot.processor import PolicyProcessorPipeline
 
     from lerobot_vgdp.policy.input_check import NonFiniteInputError
     from lerobot_vgdp.policy.processor_vgdp import make_vgdp_pre_post_processors
 
-    policy = VGDPPolicy(small_config()).eval()
-    frame = online_frame(training_batch(policy.config, batch_size=1))
-    for key, value in (("observation.state", float("nan")), ("observation.state", float("inf")),
-                       (RGB_KEY, float("nan"))):
-        bad = {k: v.clone() for k, v in frame.items()}
+    # Straight to the policy (a caller skipping the preprocessor): the state, the image and the cloud of VGDP, and
+    # the depth (metres, invalid pixels already 0) the RGB-D baseline reads.
+    policies = {"vgdp": VGDPPolicy(small_config()).eval(), "rgbd": VGDPPolicy(small_config(encoder="rgbd")).eval()}
+    cases = [("vgdp", "observation.state", float("nan")), ("vgdp", "observation.state", float("inf")),
+             ("vgdp", RGB_KEY, float("nan")), ("vgdp", POINTCLOUD_KEY, float("nan")),
+             ("rgbd", "observation.images.front_depth", float("nan"))]
+    for name, key, value in cases:
+        policy = policies[name]
+        bad = {k: v.clone() for k, v in online_frame(training_batch(policy.config, batch_size=1)).items()}
         bad[key].view(-1)[3] = value
         policy.reset()
         with pytest.raises(NonFiniteInputError, match=rf"`{key}` holds NaN or inf \(first at index \[\[0, "):
             policy.select_action(bad)
-    preprocessor, _ = make_vgdp_pre_post_processors(policy.config)
+        with pytest.raises(NonFiniteInputError, match=rf"`{key}`"):
+            policy.predict_action_chunk(bad)
+
+    # Through the saved preprocessor: raw NaN depth marks invalid pixels, a NaN state or camera pose is refused.
+    preprocessor, _ = make_vgdp_pre_post_processors(policies["vgdp"].config)
     preprocessor.save_pretrained(tmp_path, config_filename="policy_preprocessor.json")
     loaded = PolicyProcessorPipeline.from_pretrained(tmp_path, config_filename="policy_preprocessor.json")
     depth = torch.full((1, 32, 32), 800.0)
@@ -351,6 +359,10 @@ def test_non_finite_observations_are_refused_at_inference_naming_the_key_and_dep
     assert torch.isfinite(loaded(dict(raw))["observation.pointcloud"]).all()
     with pytest.raises(NonFiniteInputError, match="`observation.state`"):
         loaded({**raw, "observation.state": torch.tensor([0.0] * 7 + [float("nan")])})
+    pose = torch.tensor(IDENTITY).flatten()
+    pose[3] = float("nan")
+    with pytest.raises(NonFiniteInputError, match="`observation.front_extrinsics`"):
+        loaded({**raw, "observation.front_extrinsics": pose})
 
 
 def test_training_forwards_draw_from_the_saved_randomness_not_the_global_rng(tmp_path):

@@ -2,14 +2,17 @@
 finite values.
 
 A 96×96 camera into a 64×64 checkpoint, or a 7-wide state into an 8-wide one, would otherwise run silently (the
-ResNet pools any size) or fail deep inside torch; a NaN in the state would give an all-NaN action, which on a robot
-goes to the controller. The check runs twice: as the first step of VGDP's preprocessor (``vgdp_check_input_shapes``,
-before normalization, whose statistics would fail first on a wrong state width), and in the policy itself for
-callers that skip the preprocessor. Both raise :class:`InputShapeError` naming the key, the expected and the
-received shape, or :class:`NonFiniteInputError` naming the key and where the NaN or inf is. Depth maps are exempt
-from the finiteness check: NaN and inf are how depth marks an invalid pixel (the data contract).
+ResNet pools any size) or fail deep inside torch; a NaN in the state, the cloud or a camera pose would give an all-NaN
+action, which on a robot goes to the controller. Both checks run twice: as the first step of VGDP's preprocessor
+(``vgdp_check_input_shapes``, before normalization, whose statistics would fail first on a wrong state width; there
+depth maps are exempt from the finiteness check, as NaN and inf are how depth marks an invalid pixel, the data
+contract), and in the policy itself, on every tensor it reads (state, images, depth in metres, the cloud), for
+callers that skip the preprocessor. They raise :class:`InputShapeError` naming the key, the expected and the received
+shape, or :class:`NonFiniteInputError` naming the key and where the NaN or inf is; :func:`check_finite` is the one
+finiteness check of both.
 """
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,7 +20,8 @@ import torch
 from lerobot.configs.types import FeatureType, PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
 
-from lerobot_vgdp.constants import DEPTH_SUFFIX
+from lerobot_vgdp.constants import DEPTH_SUFFIX, POINTCLOUD_KEY
+from lerobot_vgdp.geometry.camera import extrinsics_key
 
 CHECKED_TYPES = (FeatureType.VISUAL, FeatureType.STATE, FeatureType.ENV)
 
@@ -36,18 +40,11 @@ def expected_shapes(features: dict[str, PolicyFeature]) -> dict[str, list[int]]:
 
 
 def check_observation_shapes(observation: dict[str, Any], shapes: dict[str, list[int]]) -> None:
-    """Every present key's trailing dimensions must equal its per-frame shape (leading batch/time dims are free),
-    and every key but a depth map must be finite."""
+    """Every present key's trailing dimensions must equal its per-frame shape (leading batch/time dims are free)."""
     for key, shape in shapes.items():
         value = observation.get(key)
         if not isinstance(value, torch.Tensor):
             continue
-        if not key.endswith(DEPTH_SUFFIX) and value.is_floating_point() and not torch.isfinite(value).all():
-            bad = (~torch.isfinite(value)).nonzero()[:3].tolist()
-            raise NonFiniteInputError(
-                f"`{key}` holds NaN or inf (first at index {bad} of a tensor of shape {tuple(value.shape)}): the "
-                "policy refuses to act on it. Check the sensor or the code that fills this observation."
-            )
         received = tuple(value.shape[-len(shape):]) if value.ndim >= len(shape) else tuple(value.shape)
         if received != tuple(shape):
             raise InputShapeError(
@@ -57,10 +54,32 @@ def check_observation_shapes(observation: dict[str, Any], shapes: dict[str, list
             )
 
 
+def check_finite(observation: dict[str, Any], keys: Iterable[str]) -> None:
+    """Raises :class:`NonFiniteInputError` for the first of ``keys`` present in ``observation`` as a floating-point
+    tensor holding NaN or inf, naming the key, the first bad indices and the tensor's shape."""
+    for key in keys:
+        value = observation.get(key)
+        if isinstance(value, torch.Tensor) and value.is_floating_point() and not torch.isfinite(value).all():
+            bad = (~torch.isfinite(value)).nonzero()[:3].tolist()
+            raise NonFiniteInputError(
+                f"`{key}` holds NaN or inf (first at index {bad} of a tensor of shape {tuple(value.shape)}): the "
+                "policy refuses it. Check the sensor or the code that fills this observation."
+            )
+
+
+def raw_finite_keys(shapes: dict[str, list[int]]) -> list[str]:
+    """What must be finite in a raw observation: every input but the depth maps (whose NaN marks an invalid pixel),
+    the per-frame camera pose of each depth map, and a point cloud a caller computed itself."""
+    depth_keys = [key for key in shapes if key.endswith(DEPTH_SUFFIX)]
+    return ([key for key in shapes if key not in depth_keys] + [extrinsics_key(key) for key in depth_keys]
+            + [POINTCLOUD_KEY])
+
+
 @ProcessorStepRegistry.register(name="vgdp_check_input_shapes")
 @dataclass
 class CheckInputShapesStep(ObservationProcessorStep):
-    """Raises :class:`InputShapeError` for an observation of another shape than the checkpoint's.
+    """Raises :class:`InputShapeError` for an observation of another shape than the checkpoint's, and
+    :class:`NonFiniteInputError` for a non-finite one (:func:`raw_finite_keys`).
 
     Args:
         shapes: Observation key → per-frame shape (e.g. ``{"observation.state": [8]}``).
@@ -70,6 +89,7 @@ class CheckInputShapesStep(ObservationProcessorStep):
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         check_observation_shapes(observation, self.shapes)
+        check_finite(observation, raw_finite_keys(self.shapes))
         return observation
 
     def get_config(self) -> dict[str, Any]:
