@@ -44,12 +44,13 @@ COVERED_ELSEWHERE = {
     "lerobot-setup-motors": "tests/test_real_robot_cli.py (a factory-new simulated GELLO)",
     "vgdp-calibrate-camera": "tests/test_calibration.py",
     "vgdp-policy-server": "tests/test_policy_server.py",
+    "lerobot-policy-server": "tests/test_remote_inference_07.py runs section 11's LeRobot 0.7 dry run as written",
     "lerobot-find-port": "LeRobot's own command (lists serial ports)",
     "lerobot-find-cameras": "LeRobot's own command (lists cameras)",
     "huggingface-cli": "the Hub's own login command",
     "hf": "the Hub's own login command",
     "python": "python -m of LeRobot's robot client and the simulated devices: tests/test_policy_server.py, "
-              "tests/test_real_robot_cli.py",
+              "tests/test_real_robot_cli.py; of the remote deployment file: tests/test_remote_inference_07.py",
     "sudo": "system setup of the real robot's PC (real-time kernel, groups), docs/real_robot.md",
     "ping": "network check of the real robot, docs/real_robot.md",
 }

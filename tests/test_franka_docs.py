@@ -39,6 +39,8 @@ LEROBOT_CONFIGS = {
 }
 # LeRobot 0.6's async inference, which 0.7 removed (the guide's section says so).
 ASYNC_CLIENT = "lerobot.async_inference.robot_client"
+# LeRobot 0.7's remote inference (the guide's section 11), which 0.6 does not have.
+REMOTE_SERVER, REMOTE_ROLLOUT = "lerobot-policy-server", "--inference.type=remote"
 CHECKPOINT = "outputs/franka_vgdp/checkpoints/last/pretrained_model"
 
 
@@ -111,6 +113,8 @@ def test_each_command_exists_and_parses_as_written(command, whole_line, guide_fo
         if command[1] == "-m":
             assert importlib.util.find_spec(command[2]) is not None, f"no module {command[2]}"
         return
+    if not is_lerobot_07() and (program == REMOTE_SERVER or REMOTE_ROLLOUT in command):
+        pytest.skip("LeRobot 0.7's remote inference; LeRobot 0.6 has none")
     assert (BIN / program).is_file(), f"{program} is not installed next to {sys.executable}"
     if whole_line and program in LEROBOT_CONFIGS:
         _parse_as_lerobot_does(command, monkeypatch)

@@ -8,9 +8,7 @@ and state survive LeRobot's observation mapping, chunks come back, the arm execu
 reached the arm is read from the robot's command log; the latency from LeRobot's own server log file.
 """
 
-import os
 import re
-import signal
 import socket
 import subprocess
 import sys
@@ -19,82 +17,31 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 pytest.importorskip("lerobot.async_inference", reason="vgdp-policy-server serves LeRobot 0.6 (0.7 removed it)")
 from lerobot.configs.types import FeatureType, PolicyFeature
-from lerobot.policies.factory import make_pre_post_processors
+from serving_helpers import (
+    ACTIONS_PER_CHUNK,
+    DEPTH,
+    HEIGHT,
+    HIGH,
+    LOW,
+    RGB,
+    WIDTH,
+    free_port,
+    start,
+    stop,
+    tiny_checkpoint,
+)
 
-from lerobot_vgdp.cameras.configs import MujocoRGBDCameraConfig
 from lerobot_vgdp.cli.policy_server import with_integer_depth
-from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, HOME_QPOS, MOTOR_NAMES
-from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
-from lerobot_vgdp.policy.modeling_vgdp import VGDPPolicy
-from lerobot_vgdp.robots.franka import FrankaConfig
+from lerobot_vgdp.franka_conventions import HOME_QPOS, MOTOR_NAMES
 from lerobot_vgdp.robots.franka.command_log import read_command_log
-from lerobot_vgdp.robots.franka.franka import Franka
 
 BIN = Path(sys.executable).parent
 FPS = 10
-WIDTH, HEIGHT = 64, 48
 CAMERAS = f"{{front: {{type: mujoco_rgbd, width: {WIDTH}, height: {HEIGHT}}}}}"
-ACTIONS_PER_CHUNK = 4
 ACTIONS_TO_EXECUTE = 2 * ACTIONS_PER_CHUNK  # at least two chunks
-# The checkpoint's min/max stats, gripper fully open to closed: the state around home, the actions all on one side of
-# it, so whatever the untrained policy samples, every joint is driven the same way (a range around home let its
-# random targets cancel out, and the arm's net motion had no direction to test).
-STATE_LOW = np.append(HOME_QPOS - 0.3, 0.0).astype(np.float32)
-STATE_HIGH = np.append(HOME_QPOS + 0.3, GRIPPER_MAX_WIDTH).astype(np.float32)
-LOW = np.append(HOME_QPOS + 0.1, 0.0).astype(np.float32)
-HIGH = np.append(HOME_QPOS + 0.4, GRIPPER_MAX_WIDTH).astype(np.float32)
-RGB, DEPTH = "observation.images.front", "observation.images.front_depth"
-
-
-def _environment() -> dict[str, str]:
-    # One thread per process: the test box runs other jobs, and each process here needs only one.
-    return os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1",
-                         "PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
-
-
-def _sim_camera_params() -> tuple[dict[str, float], list[list[float]]]:
-    """Intrinsics and extrinsics of the camera the client's simulated robot will have (same config)."""
-    camera = MujocoRGBDCameraConfig(width=WIDTH, height=HEIGHT)
-    robot = Franka(FrankaConfig(backend="mujoco", cameras={"front": camera}))
-    robot.connect()
-    try:
-        camera = robot.cameras["front"]
-        return camera.intrinsics.to_dict(), camera.extrinsics.tolist()
-    finally:
-        robot.disconnect()
-
-
-def _tiny_checkpoint(directory: Path) -> Path:
-    """An untrained CPU-sized VGDP with the franka robot's features, saved as a training run saves it."""
-    intrinsics, extrinsics = _sim_camera_params()
-    config = VGDPConfig(device="cpu", down_dims=(16, 32), fusion_dim=32, pointnet_dims=(16, 32), horizon=8,
-                        n_action_steps=ACTIONS_PER_CHUNK, num_inference_steps=2, use_ema=False, num_points=128,
-                        camera_intrinsics=intrinsics, camera_extrinsics=extrinsics, push_to_hub=False)
-    config.input_features = {
-        RGB: PolicyFeature(FeatureType.VISUAL, (3, HEIGHT, WIDTH)),
-        DEPTH: PolicyFeature(FeatureType.VISUAL, (1, HEIGHT, WIDTH)),
-        "observation.state": PolicyFeature(FeatureType.STATE, (8,)),
-    }
-    config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (8,))}
-    stats = {"observation.state": {"min": torch.from_numpy(STATE_LOW), "max": torch.from_numpy(STATE_HIGH)},
-             "action": {"min": torch.from_numpy(LOW), "max": torch.from_numpy(HIGH)},
-             RGB: {"mean": torch.full((3, 1, 1), 0.5), "std": torch.full((3, 1, 1), 0.25)}}
-    torch.manual_seed(0)
-    policy = VGDPPolicy(config)
-    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=stats)
-    for part in (policy, preprocessor, postprocessor):
-        part.save_pretrained(directory)
-    return directory
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def _wait_for_port(port: int, process: subprocess.Popen, output: Path, timeout_s: float) -> None:
@@ -133,38 +80,6 @@ def _server_latencies_ms(server_dir: Path) -> dict[str, list[float]]:
     names = ("prepare", "preprocess", "inference", "postprocess", "total")
     return {"one_way": [float(v) for v in re.findall(rf"One-way latency: {number}", text)]} | dict(
         zip(names, columns, strict=True))
-
-
-def _start(command: list[str], cwd: Path, output: Path) -> subprocess.Popen:
-    cwd.mkdir(parents=True, exist_ok=True)  # LeRobot writes its logs/ folder into the working directory
-    with open(output, "wb") as sink:
-        return subprocess.Popen(command, cwd=cwd, stdout=sink, stderr=subprocess.STDOUT, env=_environment(),
-                                preexec_fn=_ctrl_c_as_in_a_shell)
-
-
-def _ctrl_c_as_in_a_shell() -> None:
-    # An ignored or blocked SIGINT survives exec, and Python then installs no KeyboardInterrupt handler: under
-    # make test-slow's xdist workers the client ran on for a minute after Ctrl-C in 3 of 4 runs (never alone).
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-
-def _stop(process: subprocess.Popen, timeout_s: float = 20) -> None:
-    """Ctrl-C, as a user stops it; a process still running after ``timeout_s`` prints every thread's stack
-    (PYTHONFAULTHANDLER + SIGABRT) into its output for the failure message, then is killed."""
-    if process.poll() is not None:
-        return
-    process.send_signal(signal.SIGINT)
-    try:
-        process.wait(timeout=timeout_s)
-        return
-    except subprocess.TimeoutExpired:
-        process.send_signal(signal.SIGABRT)
-    try:
-        process.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
 
 
 def test_integer_depth_passes_lerobots_conversion_unchanged():
@@ -207,7 +122,7 @@ def test_a_missing_checkpoint_folder_is_named_by_the_server(tmp_path, monkeypatc
     missing = tmp_path / "outputs" / "train" / "checkpoints" / "last" / "pretrained_model"
     specs = RemotePolicyConfig(policy_type="vgdp", pretrained_name_or_path=str(missing), lerobot_features={},
                                actions_per_chunk=ACTIONS_PER_CHUNK)
-    server = PolicyServer(PolicyServerConfig(host="127.0.0.1", port=_free_port(), fps=FPS))
+    server = PolicyServer(PolicyServerConfig(host="127.0.0.1", port=free_port(), fps=FPS))
     context = SimpleNamespace(peer=lambda: "ipv4:127.0.0.1:1")
     with pytest.raises(FileNotFoundError, match=re.escape(f"No such checkpoint folder: `{missing}`")):
         server.SendPolicyInstructions(SimpleNamespace(data=pickle.dumps(specs)), context)
@@ -217,29 +132,29 @@ def test_a_missing_checkpoint_folder_is_named_by_the_server(tmp_path, monkeypatc
 @pytest.mark.xdist_group("simulated_hardware")  # it drives the simulated Franka (tests/conftest.py)
 @pytest.mark.timeout(240)
 def test_robot_client_drives_the_simulated_franka_through_vgdp_policy_server(tmp_path):
-    port = _free_port()
+    port = free_port()
     server_out, client_out = tmp_path / "server.out", tmp_path / "client.out"
     # Started first: the server loads the checkpoint only when the client asks, so it is made while the server starts.
-    server = _start([str(BIN / "vgdp-policy-server"), "--host=127.0.0.1", f"--port={port}", f"--fps={FPS}",
+    server = start([str(BIN / "vgdp-policy-server"), "--host=127.0.0.1", f"--port={port}", f"--fps={FPS}",
                      "--inference_latency=0", "--obs_queue_timeout=1"], tmp_path / "server", server_out)
     client = None
     try:
-        checkpoint = _tiny_checkpoint(tmp_path / "pretrained_model")
+        checkpoint = tiny_checkpoint(tmp_path / "pretrained_model")
         _wait_for_port(port, server, server_out, timeout_s=90)
         command_log = tmp_path / "commands.jsonl"
         # A loaded test box can stall the control loop: the robot's observation-age limit is widened for that.
-        client = _start([sys.executable, "-m", "lerobot.async_inference.robot_client", "--robot.type=franka",
+        client = start([sys.executable, "-m", "lerobot.async_inference.robot_client", "--robot.type=franka",
                          "--robot.backend=mujoco", f"--robot.cameras={CAMERAS}",
                          f"--robot.command_log_path={command_log}", "--robot.max_observation_age_s=2",
                          "--task=move the arm", f"--server_address=127.0.0.1:{port}", "--policy_type=vgdp",
                          f"--pretrained_name_or_path={checkpoint}", "--policy_device=cpu",
                          f"--actions_per_chunk={ACTIONS_PER_CHUNK}", f"--fps={FPS}"], tmp_path / "client", client_out)
         records = _wait_for_actions(command_log, client, client_out, ACTIONS_TO_EXECUTE, timeout_s=120)
-        _stop(client)
+        stop(client)
     finally:
         for process in (client, server):
             if process is not None:
-                _stop(process)
+                stop(process)
 
     server_log = server_out.read_text()
     assert "Policy type: vgdp" in server_log and "Error in StreamActions" not in server_log, server_log[-4000:]

@@ -4,7 +4,8 @@
 
 Same flags as ``python -m lerobot.async_inference.policy_server`` (its ``PolicyServerConfig``); the robot side is
 LeRobot's own client, unchanged (``python -m lerobot.async_inference.robot_client --policy_type=vgdp ...``, which
-imports the plugin by itself). See docs/real_robot.md, "Serve a checkpoint with LeRobot's async inference".
+imports the plugin by itself). See docs/real_robot.md, section 11 (LeRobot 0.7 serves through its own
+``lerobot-policy-server`` instead, also described there).
 
 LeRobot 0.6.1's server cannot serve a plugin policy as it stands, for two reasons this module works around at
 runtime, without copying or subclassing any of LeRobot's server code (both go away with the upstream change
@@ -119,9 +120,10 @@ def enable_vgdp_serving() -> None:
 
 
 LEROBOT_07_MESSAGE = (
-    "vgdp-policy-server serves LeRobot 0.6's async inference, which LeRobot 0.7 removed. With LeRobot 0.7 run the "
-    "policy on the robot's computer (lerobot-rollout --policy.path=... --robot.type=franka ...): LeRobot 0.7's "
-    "remote inference (lerobot-policy-server) cannot carry a depth map from the robot yet (docs/real_robot.md)."
+    "vgdp-policy-server serves LeRobot 0.6's async inference, which LeRobot 0.7 removed. With LeRobot 0.7 serve the "
+    "checkpoint with LeRobot's own lerobot-policy-server (its deployment file from python -m "
+    "lerobot_vgdp.cli.remote_deployment) and run lerobot-rollout --inference.type=remote --robot.depth_format=packed "
+    "on the robot (docs/real_robot.md, section 11)."
 )
 
 

@@ -46,6 +46,22 @@ def packed_depth_key(depth_key: str) -> str:
     return f"{depth_key}{PACKED_DEPTH_SUFFIX}"
 
 
+def lerobot_carries_depth_natively() -> bool:
+    """Whether LeRobot's remote rollout takes a ``(H, W, 1)`` uint16 depth feature as it is, packing then being
+    unneeded. LeRobot 0.7.1 refuses it (``rollout/context.py::_feature_spec``); 0.6.1 has no remote rollout."""
+    try:
+        from lerobot.rollout.context import _feature_spec
+    except ImportError:
+        return False
+    depth = {"dtype": "video", "shape": (4, 4, 1), "names": ["height", "width", "channels"],
+             "info": {"is_depth_map": True}}
+    try:
+        spec = _feature_spec(DEPTH_KEY, depth, "depth in mm")
+    except ValueError:
+        return False
+    return spec.dtype == "uint16"
+
+
 def pack_depth(depth_mm: np.ndarray, key: str = "depth") -> np.ndarray:
     """(H, W) or (H, W, 1) integer millimetres → (H, W, 3) uint8: high byte, low byte, validity (255 where > 0)."""
     depth = np.asarray(depth_mm)

@@ -27,8 +27,9 @@ from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.diffusion_head import DiffusionHead
 from lerobot_vgdp.policy.fusion import sample_modality_dropout
-from lerobot_vgdp.policy.input_check import check_finite, check_observation_shapes, expected_shapes
+from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
+from lerobot_vgdp.policy.remote_serving import check_serving_features, is_serving_warmup, serving_spec
 from lerobot_vgdp.policy.training_rng import TrainingRandomness
 
 RGB_VALID_KEY = "vgdp.rgb_is_valid"
@@ -195,7 +196,9 @@ class VGDPPolicy(PreTrainedPolicy):
             raise ValueError(
                 f"`{OBS_STATE}` must be (B, n_obs_steps={self.config.n_obs_steps}, D); got {tuple(state.shape)}."
             )
-        check_finite(batch, needed)
+        for key in needed:
+            if not torch.isfinite(batch[key]).all():
+                raise ValueError(f"Training batch key `{key}` contains NaN or inf values.")
 
     def generate_model_card(self, *args, **kwargs):
         """LeRobot's card, with a section saying what this VGDP checkpoint is and what its inputs must be."""
@@ -217,12 +220,6 @@ class VGDPPolicy(PreTrainedPolicy):
         self._queues = {key: deque(maxlen=self.config.n_obs_steps) for key in keys}
         self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
 
-    def _check_observation(self, batch: dict[str, Tensor]) -> None:
-        """The checkpoint's per-frame shapes, and every tensor the policy reads (its queues: state, images, the
-        RGB-D baseline's depth in metres, the cloud) finite (``input_check``)."""
-        check_observation_shapes(batch, self._input_shapes)
-        check_finite(batch, [key for key in self._queues if key != ACTION])
-
     @property
     def inference_model(self) -> VGDPModel:
         return self.ema_model if self.ema_model is not None else self.model
@@ -231,7 +228,7 @@ class VGDPPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """One action (B, A) from one observation, re-planning a chunk every `n_action_steps` calls."""
         batch = {k: v for k, v in batch.items() if k != ACTION}  # offline evaluation batches carry actions
-        self._check_observation(batch)
+        check_observation_shapes(batch, self._input_shapes)
         batch = self._with_missing_modalities_filled(batch)
         self._queues = populate_queues(self._queues, batch)
         if len(self._queues[ACTION]) == 0:
@@ -242,25 +239,40 @@ class VGDPPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """The next `n_action_steps` actions (B, n_action_steps, A) from a batch of observation windows."""
-        self._check_observation(batch)
+        check_observation_shapes(batch, self._input_shapes)
+        warmup = is_serving_warmup(batch)
         if batch[OBS_STATE].ndim == 2:
-            return self._predict_chunk_from_frame(batch, noise)
-        return self._predict_chunk(self.with_validity(batch), noise)
+            return self._predict_chunk_from_frame(batch, noise, warmup)
+        return self._predict_chunk(self.with_validity(batch), noise, warmup)
 
-    def _predict_chunk_from_frame(self, batch: dict[str, Tensor], noise: Tensor | None) -> Tensor:
+    def _predict_chunk_from_frame(self, batch: dict[str, Tensor], noise: Tensor | None, warmup: bool) -> Tensor:
         """A single frame (B, ...) repeated over the observation window, as the queues do on the first step."""
         batch = self._with_missing_modalities_filled(dict(batch))
         window = {k: v.unsqueeze(1).expand(-1, self.config.n_obs_steps, *v.shape[1:]) for k, v in batch.items()
                   if k in self._queues and k != ACTION}
-        return self._predict_chunk(window, noise)
+        return self._predict_chunk(window, noise, warmup)
 
-    def _predict_chunk(self, window: dict[str, Tensor], noise: Tensor | None) -> Tensor:
-        rgb_absent, geometry_absent = self.absent_branches(window)
+    def _predict_chunk(self, window: dict[str, Tensor], noise: Tensor | None, warmup: bool = False) -> Tensor:
+        if warmup:  # LeRobot's serving warm-up (remote_serving.py): zeros through every network, actions discarded
+            rgb_absent = geometry_absent = torch.zeros(window[OBS_STATE].shape[0], dtype=torch.bool,
+                                                       device=window[OBS_STATE].device)
+        else:
+            rgb_absent, geometry_absent = self.absent_branches(window)
         model = self.inference_model
         cond = model.observation_encoder(window, rgb_absent, geometry_absent)
         chunk = model.head.sample(cond, noise)
         start = self.config.n_obs_steps - 1
         return chunk[:, start : start + self.config.n_action_steps]
+
+    # ------------------------------------------------------------------ LeRobot 0.7's remote inference server
+    def chunk_inference_spec(self):
+        """``n_action_steps`` actions per chunk from the current frame, repeated over the observation window
+        (``policy/remote_serving.py`` says why LeRobot's default, which refuses ``n_obs_steps > 1``, is replaced)."""
+        return serving_spec(self.config)
+
+    def validate_chunk_input_features(self, features: tuple) -> None:
+        """The deployment's features must be the checkpoint's, its depth map in packed form (``remote_serving``)."""
+        check_serving_features(self.config, features)
 
     # ------------------------------------------------------------------ modality availability
     def with_validity(self, window: dict[str, Tensor]) -> dict[str, Tensor]:

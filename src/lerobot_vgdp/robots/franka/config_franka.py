@@ -8,8 +8,10 @@ from lerobot.robots.config import RobotConfig
 
 from lerobot_vgdp.cameras.configs import MujocoRGBDCameraConfig
 from lerobot_vgdp.franka_conventions import GRIPPER_MAX_WIDTH, ROBOT_MODELS
+from lerobot_vgdp.lerobot_compat import is_lerobot_07
 
 BACKENDS = ("mujoco", "franky")
+DEPTH_FORMATS = ("mm", "packed")
 MOTION_ERROR_ACTIONS = ("stop", "recover")
 
 
@@ -31,6 +33,11 @@ class FrankaConfig(RobotConfig):
         cameras: RGB-D cameras by name; each gives observation ``<name>`` (H,W,3) and ``<name>_depth`` (H,W,1).
             Default: one simulated ``front`` camera with ``mujoco``, none with ``franky`` (teleoperation and
             replay need none; recording and a policy do).
+        depth_format: ``mm``: each camera's depth as ``<name>_depth``, (H,W,1) uint16 millimetres, what datasets
+            store and a policy on this computer reads. ``packed``: as ``<name>_depth_packed``, (H,W,3) uint8 (high
+            byte, low byte, validity; ``geometry/packed_depth.py``), for LeRobot 0.7's remote inference
+            (``lerobot-rollout --inference.type=remote``), which carries no uint16 image; the checkpoint's
+            preprocessor unpacks it exactly. Not for recording: a dataset would encode it as lossy video.
         max_joint_step_rad: Largest change of a joint target per ``send_action`` relative to the measured
             joint position (rad). Bounds the speed (≈ step × control rate) and makes moves ramp.
         joint_limit_margin_rad: Targets are clamped this far inside the model's joint limits (rad).
@@ -71,6 +78,7 @@ class FrankaConfig(RobotConfig):
     model: str | None = None
     realtime: bool = True
     cameras: dict[str, CameraConfig] | None = None
+    depth_format: str = "mm"
     max_joint_step_rad: float = 0.05
     joint_limit_margin_rad: float = 0.01
     max_start_offset_rad: float = 0.8
@@ -97,6 +105,7 @@ class FrankaConfig(RobotConfig):
         super().__post_init__()
         _require(self.backend in BACKENDS, "backend", f"one of {BACKENDS}", self.backend)
         self._check_cameras()
+        self._check_depth_format()
         self._check_backend_and_model()
         _require(0 < self.max_joint_step_rad <= 0.5, "max_joint_step_rad", "in (0, 0.5] rad",
                  self.max_joint_step_rad)
@@ -138,6 +147,14 @@ class FrankaConfig(RobotConfig):
                 f"Cameras {sorted(simulated)} are simulated (mujoco_rgbd) but the backend is franky; pass e.g. "
                 "--robot.cameras='{front: {type: realsense_rgbd, serial_number_or_name: \"...\", "
                 "extrinsics_path: hand_eye.json}}'."
+            )
+
+    def _check_depth_format(self) -> None:
+        _require(self.depth_format in DEPTH_FORMATS, "depth_format", f"one of {DEPTH_FORMATS}", self.depth_format)
+        if self.depth_format == "packed" and not is_lerobot_07():
+            raise ValueError(
+                "--robot.depth_format=packed is for LeRobot 0.7's remote inference; LeRobot 0.6's async inference "
+                "(vgdp-policy-server) carries the uint16 depth map as it is: leave --robot.depth_format at mm."
             )
 
     def _check_gripper(self) -> None:

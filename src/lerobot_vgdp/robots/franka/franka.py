@@ -2,7 +2,8 @@
 
 One class, two backends behind the same safety layer: ``mujoco`` (simulated, for tests and dry runs) and
 ``franky`` (the real arm). Observation: ``joint_1.pos`` … ``joint_7.pos`` (rad), ``gripper.pos`` (opening
-width, m) and per camera ``<cam>`` (H,W,3) RGB + ``<cam>_depth`` (H,W,1) uint16 mm. Action: the same 8 names
+width, m) and per camera ``<cam>`` (H,W,3) RGB + ``<cam>_depth`` (H,W,1) uint16 mm (or ``<cam>_depth_packed``,
+(H,W,3) uint8, with ``depth_format=packed``, for LeRobot 0.7's remote inference). Action: the same 8 names
 as absolute targets, which is what GELLO produces and what a policy trained on these datasets outputs.
 
 Safety, in ``send_action``: non-finite or missing values are refused; an observation older than
@@ -26,6 +27,7 @@ from lerobot.utils.decorators import check_if_already_connected, check_if_not_co
 
 from lerobot_vgdp.cameras.realsense_rgbd import RealSenseRGBDCamera
 from lerobot_vgdp.franka_conventions import JOINT_LIMITS, JOINT_LIMITS_BY_MODEL, MOTOR_NAMES, SHARED_JOINT_LIMITS
+from lerobot_vgdp.geometry.packed_depth import PACKED_DEPTH_SUFFIX, lerobot_carries_depth_natively, pack_depth
 
 from .command_log import CommandLog
 from .config_franka import FrankaConfig
@@ -88,13 +90,20 @@ class Franka(Robot):
                                    config.table_height_m + config.table_clearance_m)
         self._started = False  # whether an action was sent since connect (the start-offset check is due)
         self._workspace_cut = ""
+        self._packs_depth = config.depth_format == "packed"
+        if self._packs_depth and lerobot_carries_depth_natively():
+            logger.warning("Franka: this LeRobot's remote inference carries uint16 depth as it is; "
+                           "--robot.depth_format=packed is no longer needed (docs/real_robot.md, section 11).")
 
     @property
     def observation_features(self) -> dict[str, type | tuple]:
         features: dict[str, type | tuple] = dict.fromkeys(MOTOR_NAMES, float)
         for name, camera in self.cameras.items():
             features[name] = (camera.height, camera.width, 3)
-            features[f"{name}_depth"] = (camera.height, camera.width, 1)
+            if self._packs_depth:
+                features[f"{name}_depth{PACKED_DEPTH_SUFFIX}"] = (camera.height, camera.width, 3)
+            else:
+                features[f"{name}_depth"] = (camera.height, camera.width, 1)
         return features
 
     @property
@@ -147,7 +156,11 @@ class Franka(Robot):
         observation: dict = dict(zip(MOTOR_NAMES, state.tolist(), strict=True))
         for name, camera in self.cameras.items():
             frame = camera.read()
-            observation[name], observation[f"{name}_depth"] = frame.color, frame.depth_mm
+            observation[name] = frame.color
+            if self._packs_depth:
+                observation[f"{name}_depth{PACKED_DEPTH_SUFFIX}"] = pack_depth(frame.depth_mm, f"{name}_depth")
+            else:
+                observation[f"{name}_depth"] = frame.depth_mm
             oldest = min(oldest, frame.timestamp)
         self._state, self._observed_at = state, oldest
         return observation
