@@ -85,6 +85,7 @@ def test_raw_depth_passes_the_step_unchanged():
         (np.zeros((8, 8, 3), np.uint8), rf"`{PACKED}` must be a \(B, 3, H, W\) tensor .* got ndarray"),
         (torch.zeros(1, 3, 8, 8, dtype=torch.int32), rf"`{PACKED}`: packed depth must be uint8 .* got int32"),
         (torch.full((1, 3, 8, 8), 0.5), rf"`{PACKED}` holds values that are no whole bytes / 255"),
+        (torch.full((1, 3, 8, 8), float("nan")), rf"`{PACKED}` holds values that are no whole bytes / 255"),
     ],
 )
 def test_a_packed_feature_of_the_wrong_shape_or_dtype_is_refused_by_name(value, match):

@@ -93,7 +93,7 @@ def unpack_depth(packed: np.ndarray, key: str = "depth") -> np.ndarray:
     data = _as_bytes(packed, key).astype(np.uint16)
     high, low, valid = data[..., 0], data[..., 1], data[..., 2]
     depth = (high << 8) | low
-    if not np.isin(valid, (VALID, INVALID)).all():
+    if not ((valid == VALID) | (valid == INVALID)).all():
         _refuse(key, "validity bytes other than 0 and 255")
     if np.any((valid == INVALID) & (depth > 0)) or np.any((valid == VALID) & (depth == 0)):
         _refuse(key, "depth where the validity byte says there is none, or none where it says there is")
@@ -105,10 +105,11 @@ def _as_bytes(packed: np.ndarray, key: str) -> np.ndarray:
         return packed
     if not np.issubdtype(packed.dtype, np.floating):
         raise PackedDepthError(f"`{key}`: packed depth must be uint8 (or float bytes / 255), got {packed.dtype}.")
-    scaled = packed.astype(np.float64) * 255.0
+    # float32 is exact enough (a byte / 255 * 255 is within 1e-5 of the byte) and twice as fast as float64 here.
+    scaled = np.multiply(packed, np.float32(255), dtype=np.float32)
     data = np.rint(scaled)
-    if not (np.isfinite(scaled).all() and np.abs(scaled - data).max(initial=0) <= BYTE_TOLERANCE
-            and data.min(initial=0) >= 0 and data.max(initial=0) <= 255):
+    error = np.abs(scaled - data, out=scaled)  # NaN and inf fail the comparison below
+    if not (error.max(initial=0) <= BYTE_TOLERANCE and data.min(initial=0) >= 0 and data.max(initial=0) <= 255):
         _refuse(key, "values that are no whole bytes / 255 (the image was resized, normalized or re-encoded)")
     return data.astype(np.uint8)
 
