@@ -14,6 +14,7 @@ Given checkpoints instead of a preset, it only evaluates:
         [--tasks close_box stack_cube] [--levels 0 1 2] [--splits iid ood] [--episodes 50] [--image-size 128] \
         [--episode-length N] [--device cuda] [--seed N] [--camera-fault rgb|depth] [--output-dir outputs/study]
     vgdp-study --report-only --output-dir outputs/study
+    vgdp-study --front-page README.md --studies cpu cpu_robustness    # the README's one table of every study
 
 Cells already evaluated (``<output-dir>/runs/<policy>/<task>/level<L>/<split>/eval_info.json``) are skipped, so
 rerunning the same command resumes an interrupted study. The report covers every finished cell of ``--output-dir``
@@ -31,7 +32,7 @@ from pathlib import Path
 from lerobot_vgdp.constants import CAMERA_FAULTS, LEVELS, SPLITS, TASK_NAMES
 from lerobot_vgdp.study.baseline import load_baseline
 from lerobot_vgdp.study.checkpoint_study import StudyCellError, StudyConfig, run_study
-from lerobot_vgdp.study.layout import RESULTS_DIR, RUNS_DIR, STUDY_FILE
+from lerobot_vgdp.study.layout import REPORT_JSON, RESULTS_DIR, RUNS_DIR, STUDY_FILE
 from lerobot_vgdp.study.preset import PresetError, StudyPreset, load_preset
 from lerobot_vgdp.study.preset_study import PresetStudy, eval_result
 from lerobot_vgdp.study.processes import StudyInUseError, StudyStepError
@@ -39,9 +40,9 @@ from lerobot_vgdp.study.provenance import code_marks, code_states, project_commi
 from lerobot_vgdp.study.readme import (
     begin_marker,
     end_marker,
+    front_section,
     marked_blocks,
     readme_section,
-    readme_summary,
     update_readme,
 )
 from lerobot_vgdp.study.report import (
@@ -90,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report-only", action="store_true", help="only (re)write the report of --output-dir")
     parser.add_argument("--readme", type=Path, default=None,
                         help="also regenerate the results section of this README (between its vgdp-study markers)")
+    parser.add_argument("--front-page", type=Path, default=None, metavar="PAGE",
+                        help="rewrite PAGE's one table across --studies (from results/<study>/report.json)")
+    parser.add_argument("--studies", nargs="+", default=[], metavar="NAME", help="the studies of --front-page")
     parser.add_argument("--allow-dirty", action="store_true",
                         help="with --preset: run from a checkout with uncommitted changes (recorded as <commit>+dirty)")
     return parser
@@ -127,19 +131,30 @@ def _pending_cells(output_dir: Path, preset: StudyPreset | None) -> list[str]:
 
 
 def _update_page(page: Path, report: dict, output_dir: Path, preset: StudyPreset | None) -> None:
-    """Rewrites the preset's marked blocks of ``page`` (its full results section and/or its summary)."""
+    """Rewrites the preset's marked results section of ``page``."""
     study = _study_record(output_dir)
     name = preset.name if preset else (study["name"] if study else output_dir.name)
     blocks = marked_blocks(page.read_text(), name)
     if not blocks:
         raise ValueError(f"it holds no block of preset {name!r}; add the lines {begin_marker(name)!r} and "
-                         f"{end_marker(name)!r} (or the summary ones) where the results go.")
+                         f"{end_marker(name)!r} where the results go.")
     shown_dir = os.path.relpath(output_dir.resolve(), page.resolve().parent)
-    pending = _pending_cells(output_dir, preset)
-    details = os.path.relpath(page.resolve().parent.joinpath("docs", "results.md"), page.resolve().parent)
-    sections = {"results": readme_section(report, name, shown_dir, output_dir, pending, str(page)),
-                "summary": readme_summary(report, name, shown_dir, details, pending)}
-    update_readme(page, {block: sections[block] for block in blocks}, name)
+    section = readme_section(report, name, shown_dir, output_dir, _pending_cells(output_dir, preset), str(page))
+    update_readme(page, {"results": section}, name)
+
+
+def _update_front_page(parser: argparse.ArgumentParser, page: Path, studies: list[str]) -> None:
+    """Rewrites the table of every study in ``page`` from the committed reports."""
+    paths = {name: Path(RESULTS_DIR) / name / REPORT_JSON for name in studies}
+    missing = [str(path) for path in paths.values() if not path.is_file()]
+    if not studies or missing:
+        parser.error(f"--front-page needs --studies whose reports exist; missing: {missing or 'no --studies'}.")
+    try:
+        update_readme(page, {"summary": front_section({n: json.loads(p.read_text()) for n, p in paths.items()})},
+                      ", ".join(studies))
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"--front-page {page}: {error}") from error
+    print(f"{page}: table of {', '.join(studies)} written.")
 
 
 def _report(output_dir: Path, readme: Path | None = None, preset: StudyPreset | None = None) -> None:
@@ -203,6 +218,9 @@ def main(argv: list[str] | None = None) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", force=True)
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.front_page is not None:
+        _update_front_page(parser, args.front_page, args.studies)
+        return
     if args.preset is not None and not args.report_only:
         _run_preset(parser, args)
         return

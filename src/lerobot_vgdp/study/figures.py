@@ -100,10 +100,12 @@ def fig1_figure(report: dict) -> plt.Figure | None:
     if not points:
         return None
     figure, axis = plt.subplots(figsize=(4.2, 3.4))
-    for policy, point in points.items():
-        axis.scatter(point["mean_success"], point["iid_ood_gap"], s=40, color=policy_color(policy, list(points)))
-        axis.annotate(policy, (point["mean_success"], point["iid_ood_gap"]), textcoords="offset points",
-                      xytext=(4, 4), fontsize="small")
+    markers = "osD^v<>p"  # points of equal value stay apart by their shape
+    for index, (policy, point) in enumerate(points.items()):
+        axis.scatter(point["mean_success"], point["iid_ood_gap"], s=50, color=policy_color(policy, list(points)),
+                     marker=markers[index % len(markers)], label=policy, alpha=0.8)
+    figure.legend(*axis.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                  ncol=min(len(points), 3), fontsize="small", frameon=False)
     axis.axhline(0, color="black", linewidth=0.5)
     axis.set_xlim(-2, 102)
     axis.set_xlabel(f"L{report['fig1']['level']} success, mean of IID and OOD (%)")

@@ -8,6 +8,8 @@
   policy at that level (named in the row, so the means compare like with like), the paper's Table III beneath.
 - Depth noise (:func:`noisy_depth_table`): each policy with and without a depth-noise model, and the change; the
   paper measured noisy depth only on its real robot (Table VI), quoted beneath.
+- Across studies (:func:`front_table`, the README's): a row per study × task × level × depth noise, each policy's
+  IID / OOD success, the paper's beneath.
 
 The paper's columns are matched to this project's policies by their ``paper row`` (``VGDP``, ``DP (RGB-only)``,
 ``DP3 (PC-only)``, ``w/o Dropout``; the paper's ``RGB_resnet18`` encoder is DP with its diffusion head). Every
@@ -138,3 +140,45 @@ def noisy_depth_table(report: dict) -> list[str]:
     return ["#### Noisy depth: success % (95 % interval)", "", *markdown_table(header, rows),
             "*The paper measured noisy depth on its real robot only (Table VI, the depth camera's own noise): "
             f"{quoted}.*", ""]
+
+
+FRONT_POLICIES = ("dp", "dp3", "vgdp", "vgdp_no_dropout")
+
+
+def _seed_counts(report: dict) -> dict[tuple, int]:
+    """(policy, task, level, split) → training seeds pooled in the cell, for the cells with more than one."""
+    return {(row["policy"], row["task"], row["level"], row["split"]): len(row["per_seed"])
+            for row in report.get("seeds") or []}
+
+
+def _front_cell(report: dict, policy: str, noise: str, task: str, level: int) -> str:
+    """``IID / OOD`` success of a policy's cell, and its seeds where more than one."""
+    cells, seeds, label = _cells(report), _seed_counts(report), policy if noise == "none" else f"{policy}+{noise}"
+    found = [cells.get((policy, noise, task, level, split)) for split in report["splits"]]
+    if not any(found):
+        return "—"
+    count = max(seeds.get((label, task, level, split), 1) for split in report["splits"])
+    text = " / ".join("—" if cell is None else f"{cell['pc_success']:.0f}" for cell in found)
+    return text + (f" ({count} seeds)" if count > 1 else "")
+
+
+def front_table(reports: dict[str, dict]) -> list[str]:
+    """Every study's cells in one table (see the module docstring); ``reports``: study name → report."""
+    rows, quoted = [], set()
+    for name, report in reports.items():
+        paper_row_of, cells = _paper_row_of(report), _cells(report)
+        steps = "/".join(str(s) for s in sorted({run["steps"] for run in report.get("runs", []) if run.get("steps")}))
+        marked = "†" if report.get("code_marks") else ""
+        for task, level, noise in sorted({(c[2], c[3], c[1]) for c in cells}, key=lambda k: (k[0], k[1], k[2])):
+            label = f"{task} L{level}" + ("" if noise == "none" else f", {noise} depth")
+            rows.append([f"**{label}**", f"`{name}`{marked}, {steps} steps",
+                         *(_front_cell(report, policy, noise, task, level) for policy in FRONT_POLICIES)])
+            paper = _paper_for_task(task, level, paper_row_of, list(FRONT_POLICIES), report["splits"])
+            if paper and noise == "none" and paper[0] not in quoted:  # once, under the first row it fits
+                quoted.add(paper[0])
+                width = len(report["splits"])
+                pairs = [paper[1 + i:1 + i + width] for i in range(0, len(paper) - 1, width)]
+                rows.append([paper[0], "", *(" / ".join(v for v in pair if v) for pair in pairs)])
+    header = ["task", "study", *(f"{policy} IID / OOD" for policy in FRONT_POLICIES)]
+    return [*markdown_table(header, rows),
+            "Success %, seeds pooled; † marks a study with runs of uncertain code provenance (docs/results.md).", ""]

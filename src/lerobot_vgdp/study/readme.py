@@ -4,9 +4,8 @@
 (markers the page must already hold, so no other text can be overwritten): the full section (how the numbers were
 made — command, hardware, demonstrations, steps, episodes —, Table V with intervals and the paper's numbers, the
 cells where VGDP does not win, the modality reliance, the training cost, one plot, the exact ``lerobot-eval`` line)
-between :func:`begin_marker` and :func:`end_marker`, and a summary (the tables in the paper's shapes of
-:mod:`~lerobot_vgdp.study.paper_tables`, the seeds' spread, where VGDP does not win, and a link) between the
-``summary`` markers, which the README holds.
+between :func:`begin_marker` and :func:`end_marker`. ``vgdp-study --front-page README.md --studies cpu ...`` writes the
+README's one table across the studies (:func:`front_section`) between the ``summary`` markers of their names.
 """
 
 import json
@@ -15,7 +14,7 @@ from pathlib import Path
 from lerobot_vgdp.geometry.atomic_io import write_bytes_atomically
 from lerobot_vgdp.study.comparisons import VERDICTS, comparison_method
 from lerobot_vgdp.study.layout import EVAL_INFO, RUNS_DIR, cell_dir, policy_and_noise, policy_label
-from lerobot_vgdp.study.paper_tables import cross_level_table, cross_task_table, noisy_depth_table
+from lerobot_vgdp.study.paper_tables import cross_level_table, front_table, noisy_depth_table
 from lerobot_vgdp.study.provenance import hardware_summary
 from lerobot_vgdp.study.report_markdown import (
     baseline_lines,
@@ -176,22 +175,11 @@ def readme_section(report: dict, preset: str, output_dir: str, report_dir: Path,
     return "\n".join(lines)
 
 
-def readme_summary(report: dict, preset: str, output_dir: str, details: str, pending: list[str] = ()) -> str:
-    """The short block of a preset for the README: the tables in the paper's shapes (per task, per level, noisy
-    depth), the seeds' spread, where VGDP does not win, and where the rest is (``details``)."""
-    lines = [begin_marker(preset, "summary"), *cross_task_table(report), *cross_level_table(report),
-             *noisy_depth_table(report), *seed_table(report), *vgdp_standing(report, pending)]
-    marks = report.get("code_marks") or {}
-    if marks:
-        lines += [f"{len(marks)} of {len(report.get('runs', []))} runs are marked for uncertain code provenance "
-                  f"(commits missing from the repository, or training and evaluation on different `src/`).", ""]
-    if len(report.get("code_states") or []) > 1:
-        lines += [f"The cells come from {len(report['code_states'])} versions of `src/` (listed in the full "
-                  "section).", ""]
-    state = f"{len(pending)} cells not measured yet; " if pending else ""
-    lines += [f"{state}how these were made, the other tables and every number: [{details}]({details}), "
-              f"[`{output_dir}/report.md`]({output_dir}/report.md).", end_marker(preset, "summary")]
-    return "\n".join(lines)
+def front_section(reports: dict[str, dict]) -> str:
+    """The README's block: every study's cells in one table (:func:`~.paper_tables.front_table`), between the
+    ``summary`` markers of the studies' names joined by commas."""
+    name = ", ".join(reports)
+    return "\n".join([begin_marker(name, "summary"), *front_table(reports), end_marker(name, "summary")])
 
 
 def marked_blocks(text: str, preset: str) -> list[str]:

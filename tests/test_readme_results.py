@@ -1,0 +1,75 @@
+"""The README's Results: its table is what ``vgdp-study --front-page`` makes of the committed reports today, and
+every number of its prose is a number of those reports — so no hand-written figure drifts from the data."""
+
+import json
+import re
+from pathlib import Path
+
+from lerobot_vgdp.study.readme import begin_marker, end_marker, front_section
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = ("cpu", "cpu_robustness", "cpu_colour_l2")
+# Levels of significance the prose compares p with: thresholds, not measurements.
+THRESHOLDS = {"0.05", "0.001"}
+NUMBER = re.compile(r"(?<![\w.])\d+(?:\.\d+)?")
+
+
+def results_section() -> str:
+    text = (ROOT / "README.md").read_text()
+    return text[text.index("## Results\n"):text.index("## Where to go next")]
+
+
+def reports() -> dict[str, dict]:
+    return {name: json.loads((ROOT / "results" / name / "report.json").read_text()) for name in STUDIES}
+
+
+def _rounded(value: float) -> set[str]:
+    return {f"{value:.0f}", f"{value:.1f}", f"{value:.2f}", f"{value:.3f}"}
+
+
+def report_numbers() -> set[str]:
+    """What the prose may quote, as it may round it: each cell's success and episodes, each seed's success and the
+    spread, each comparison's p, the change depth noise makes to a cell, and the protocol (``study.json``)."""
+    found: set[str] = set()
+    for name, report in reports().items():
+        cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
+        for cell in [*cells.values(), *report.get("cells_by_seed", [])]:
+            found |= _rounded(cell["pc_success"]) | {str(cell["n_episodes"])}
+        for row in report["seeds"]:
+            found |= {value for v in row["per_seed"].values() for value in _rounded(v)}
+            found |= _rounded(row["mean"]) | _rounded(row["std"]) | _rounded(row["max"] - row["min"])
+        found |= {value for test in report["comparisons"] for value in _rounded(test["p"])}
+        for (policy, task, level, split), cell in cells.items():
+            clean = cells.get((policy.partition("+")[0], task, level, split))
+            if "+" in policy and clean:
+                found |= _rounded(abs(cell["pc_success"] - clean["pc_success"]))
+        protocol = json.loads((ROOT / "results" / name / "study.json").read_text())
+        found |= {str(protocol[section][key]) for section in ("demos", "train", "eval")
+                  for key in ("episodes", "image_size", "steps", "batch_size") if key in protocol[section]}
+        found |= {str(cell["steps"]) for cell in protocol.get("cells", []) if "steps" in cell}
+    return found
+
+
+def prose(section: str) -> str:
+    """The section without its generated block, code spans and link targets."""
+    begin, end = begin_marker(", ".join(STUDIES), "summary"), end_marker(", ".join(STUDIES), "summary")
+    section = section[:section.index(begin)] + section[section.index(end) + len(end):]
+    return re.sub(r"`[^`]*`|\]\([^)]*\)", " ", section)
+
+
+def test_the_readme_table_is_the_front_page_of_the_committed_reports():
+    section = results_section()
+    name = ", ".join(STUDIES)
+    block = section[section.index(begin_marker(name, "summary")):section.index(end_marker(name, "summary"))]
+    assert block + end_marker(name, "summary") == front_section(reports())
+
+
+def test_every_number_of_the_readme_results_prose_is_in_a_report():
+    known = report_numbers() | THRESHOLDS
+    quoted = NUMBER.findall(prose(results_section()))
+    assert len(quoted) > 20  # the paragraph quotes results
+    assert [number for number in quoted if number not in known] == []
+
+
+def test_the_readme_stays_a_front_door():
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 150
