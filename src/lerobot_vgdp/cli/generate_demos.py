@@ -104,6 +104,7 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
 
     Returns the dataset root. Raises if ``root`` already exists or the expert succeeds too rarely.
     """
+    load_lerobot_datasets()
     from lerobot_vgdp.sim.depth_noise import depth_noise_info
     from lerobot_vgdp.sim.franka_env import FrankaRGBDEnv
 
@@ -124,6 +125,12 @@ def generate_demos(task: str, level: int, split: str, episodes: int, root: str |
     print(f"Wrote {episodes} successful episodes of {task} (level {level}, {split}{noise}) to {root}; "
           f"discarded {discarded} failed episodes.")
     return root
+
+
+def load_lerobot_datasets() -> None:
+    """Imports LeRobot's dataset code before a simulator renders: it loads torchvision and with it triton, whose
+    import segfaults once MuJoCo's EGL context is open (a reset renders the first observation)."""
+    import lerobot.datasets.lerobot_dataset  # noqa: F401
 
 
 def check_episodes(episodes: int) -> None:

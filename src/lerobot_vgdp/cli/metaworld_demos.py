@@ -22,6 +22,7 @@ from lerobot_vgdp.cli.generate_demos import (
     ExpertFailedError,
     check_episodes,
     check_new_root,
+    load_lerobot_datasets,
     record_successful_episodes,
     write_dataset,
 )
@@ -111,6 +112,7 @@ def generate_metaworld_demos(tasks: list[str], episodes: int, root: str | Path, 
 
 def _generate_task(task: str, episodes: int, root: Path, image_size: int, seed: int, repo_id: str | None,
                    camera_position: tuple[float, float, float]) -> None:
+    load_lerobot_datasets()
     from lerobot_vgdp.sim.metaworld_env import MetaworldRGBDEnv
 
     env = MetaworldRGBDEnv(task, image_size=image_size, camera_position=camera_position)
