@@ -114,30 +114,42 @@ def fig1_figure(report: dict) -> plt.Figure | None:
     return figure
 
 
+def _small_multiples(items: list[dict], panel_of: Callable[[dict], str], draw: Callable[[plt.Axes, dict, str], None],
+                     xlabel: str, ylabel: str) -> plt.Figure:
+    """One panel per ``panel_of(item)``, ``draw(axis, item, colour)`` for each item (a run or a cell, with its
+    ``policy``) in its panel, and one legend entry per policy."""
+    policies = [item["policy"] for item in items]
+    figure, axes = _panels(list(dict.fromkeys(panel_of(item) for item in items)))
+    for item in items:
+        draw(axes[panel_of(item)], item, policy_color(item["policy"], policies))
+    for axis in axes.values():
+        axis.set_xlabel(xlabel, fontsize="small")
+        axis.set_ylabel(ylabel, fontsize="small")
+    _policy_legend(figure, _base_policies(policies), policies)
+    figure.tight_layout()
+    return figure
+
+
+def _run_panel(run: dict) -> str:
+    return _panel_title(run["task"], run["level"], policy_and_noise(run["policy"])[1])
+
+
 def curve_figure(report: dict) -> plt.Figure | None:
     """Success against the training step with 95 % intervals, one panel per task × level × split."""
     curves = (report.get("curves") or {}).get("cells")
     if not curves:
         return None
-    policies = [cell["policy"] for cell in curves]
-    titles = list(dict.fromkeys(_panel_title(c["task"], c["level"], policy_and_noise(c["policy"])[1], c["split"])
-                                for c in curves))
-    figure, axes = _panels(titles)
-    for cell in curves:
-        axis = axes[_panel_title(cell["task"], cell["level"], policy_and_noise(cell["policy"])[1], cell["split"])]
+
+    def draw(axis: plt.Axes, cell: dict, color: str) -> None:
         steps, values = [p["step"] for p in cell["points"]], [p["pc_success"] for p in cell["points"]]
         low, high = zip(*(wilson_interval(p["pc_success"], p["n_episodes"]) for p in cell["points"]), strict=True)
-        color = policy_color(cell["policy"], policies)
         axis.fill_between(steps, low, high, color=color, alpha=0.15, linewidth=0)
         axis.plot(steps, values, "o-", color=color)
-    for axis in axes.values():
         axis.set_xscale("log", base=2)
         axis.set_ylim(0, 100)
-        axis.set_xlabel("training step", fontsize="small")
-        axis.set_ylabel("success (%)", fontsize="small")
-    _policy_legend(figure, _base_policies(policies), policies)
-    figure.tight_layout()
-    return figure
+
+    return _small_multiples(curves, lambda cell: f"{_run_panel(cell)} {cell['split'].upper()}", draw,
+                            "training step", "success (%)")
 
 
 def loss_figure(report: dict, train_records: dict[str, dict]) -> plt.Figure | None:
@@ -146,20 +158,13 @@ def loss_figure(report: dict, train_records: dict[str, dict]) -> plt.Figure | No
     runs = [run for run in report.get("runs", []) if (train_records.get(run["key"]) or {}).get("loss_curve")]
     if not runs:
         return None
-    policies = [run["policy"] for run in runs]
-    title = {run["key"]: _panel_title(run["task"], run["level"], policy_and_noise(run["policy"])[1]) for run in runs}
-    figure, axes = _panels(list(dict.fromkeys(title.values())))
-    for run in runs:
+
+    def draw(axis: plt.Axes, run: dict, color: str) -> None:
         curve = train_records[run["key"]]["loss_curve"]
-        axes[title[run["key"]]].plot([p["step"] for p in curve], [p["loss"] for p in curve], linewidth=0.8,
-                                     color=policy_color(run["policy"], policies), alpha=0.8)
-    for axis in axes.values():
+        axis.plot([p["step"] for p in curve], [p["loss"] for p in curve], linewidth=0.8, color=color, alpha=0.8)
         axis.set_yscale("log")
-        axis.set_xlabel("step", fontsize="small")
-        axis.set_ylabel("diffusion loss (log)", fontsize="small")
-    _policy_legend(figure, _base_policies(policies), policies)
-    figure.tight_layout()
-    return figure
+
+    return _small_multiples(runs, _run_panel, draw, "step", "diffusion loss (log)")
 
 
 def reliance_figure(report: dict) -> plt.Figure | None:
@@ -191,24 +196,18 @@ def reliance_over_training_figure(report: dict) -> plt.Figure | None:
     runs = [run for run in report.get("runs", []) if run.get("reliance_over_training")]
     if not runs:
         return None
-    policies = [run["policy"] for run in runs]
-    title = {run["key"]: _panel_title(run["task"], run["level"], policy_and_noise(run["policy"])[1]) for run in runs}
-    figure, axes = _panels(list(dict.fromkeys(title.values())))
-    for run in runs:
-        axis, color = axes[title[run["key"]]], policy_color(run["policy"], policies)
+
+    def draw(axis: plt.Axes, run: dict, color: str) -> None:
         points = [p["at_episode_start"] | {"step": p["step"]} for p in run["reliance_over_training"]
                   if p.get("at_episode_start")]
         steps = [p["step"] for p in points]
         axis.plot(steps, [p["vision"] for p in points], "o-", color=color, markersize=3)
         axis.plot(steps, [p["noise"] for p in points], "--", color=color, linewidth=0.8)
         axis.plot(steps, [p["demonstrated"] for p in points], "-", color="0.6", linewidth=2, zorder=0)
-    for axis in axes.values():
-        axis.set_xlabel("training step", fontsize="small")
-        axis.set_ylabel("RMS change of the opening", fontsize="small")
-    _policy_legend(figure, _base_policies(policies), policies)
+
+    figure = _small_multiples(runs, _run_panel, draw, "training step", "RMS change of the opening")
     figure.suptitle("solid: camera removed · dashed: another noise draw · grey: demonstrated spread",
                     fontsize="x-small", y=0.0, va="top")
-    figure.tight_layout()
     return figure
 
 
