@@ -229,7 +229,7 @@ def test_set_dataset_feature_metadata_copies_camera_params_and_explains_missing_
             "camera_extrinsics": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]],
             "workspace_bounds": [[-1, -1, -1], [1, 1, 1]]}},
     }
-    config = VGDPConfig()
+    config = VGDPConfig(num_points=4)  # at most the 2x2 depth map's pixels
     config.set_dataset_feature_metadata(features)
     assert config.depth_key == "observation.images.front_depth"
     assert config.camera_intrinsics == intrinsics

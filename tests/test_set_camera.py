@@ -1,6 +1,7 @@
 """``vgdp-set-camera`` on a real LeRobotDataset: write, reload, read back; bad input leaves the file untouched."""
 
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -136,6 +137,18 @@ BAD_INPUTS = {
         json.dumps(EXTRINSICS.tolist()),
         "--fovy needs --width and --height",
     ),
+    "principal point outside": (
+        ["--intrinsics", json.dumps({**INTRINSICS, "cx": 3150.0, "cy": 3150.0})],
+        json.dumps(EXTRINSICS.tolist()),
+        "the principal point cx=3150 is outside the image (expected 0 to 32, the image's width); the principal "
+        "point cy=3150 is outside the image (expected 0 to 24, the image's height)",
+    ),
+    "camera 1.5 km away": (
+        ["--intrinsics", json.dumps(INTRINSICS)],
+        json.dumps([[*row[:3], value * 1000] for row, value in zip(EXTRINSICS[:3].tolist(), [1.5, 0, 0], strict=True)]
+                   + [[0, 0, 0, 1]]),
+        "the camera is 1500 m from the robot base (expected at most 10 m",
+    ),
 }
 
 
@@ -149,6 +162,49 @@ def test_bad_input_is_reported_and_leaves_the_file_untouched(dataset_root, capsy
     assert message in capsys.readouterr().err
     assert info_path(dataset_root).read_bytes() == original
     assert [p.name for p in info_path(dataset_root).parent.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_force_stores_an_implausible_camera(dataset_root):
+    far = EXTRINSICS.copy()
+    far[:3, 3] = [1500.0, 0.0, 0.0]
+    args = ["--root", str(dataset_root), "--intrinsics", json.dumps({**INTRINSICS, "cx": 3150.0}),
+            "--extrinsics", json.dumps(far.tolist())]
+    assert main([*args, "--force"]) == 0
+    intrinsics, extrinsics = read_camera_params(json.loads(info_path(dataset_root).read_text())["features"], DEPTH_KEY)
+    assert intrinsics.cx == 3150.0 and extrinsics[0, 3] == 1500.0
+
+
+def test_a_run_removes_the_temp_files_of_killed_earlier_runs(dataset_root):
+    # A SIGKILLed write leaves .info.json.<pid>.<random>.tmp (or, written before the pid was in the name,
+    # .info.json.<random>.tmp); a live writer's temp file stays. 999999999 is above Linux's largest pid.
+    meta = info_path(dataset_root).parent
+    killed = [meta / ".info.json.999999999.k1ll3d.tmp", meta / ".info.json.x7_q2mza.tmp"]
+    live = meta / f".info.json.{os.getpid()}.wr1t1ng.tmp"
+    for path in [*killed, live]:
+        path.write_text("{")
+    args = ["--root", str(dataset_root), "--intrinsics", json.dumps(INTRINSICS)]
+    assert main([*args, "--extrinsics", json.dumps(EXTRINSICS.tolist())]) == 0
+    assert sorted(p.name for p in meta.glob(".info.json.*.tmp")) == [live.name]
+
+
+def test_non_rigid_extrinsics_in_the_dataset_name_the_feature_and_the_file(dataset_root):
+    info = json.loads(info_path(dataset_root).read_text())
+    info["features"][DEPTH_KEY]["info"].update({"camera_intrinsics": INTRINSICS, "camera_extrinsics": NON_RIGID})
+    with pytest.raises(ValueError, match=r"(?s)'observation.images.front_depth' \(its 'info' in meta/info.json\) are "
+                                         r"unusable: .*not orthonormal.*vgdp-set-camera --root"):
+        read_camera_params(info["features"], DEPTH_KEY)
+
+
+def test_more_points_than_depth_pixels_are_refused_naming_both(dataset_root):
+    from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
+
+    assert main(["--root", str(dataset_root), "--intrinsics", json.dumps(INTRINSICS), "--extrinsics",
+                 json.dumps(EXTRINSICS.tolist())]) == 0
+    features = json.loads(info_path(dataset_root).read_text())["features"]
+    VGDPConfig(num_points=WIDTH * HEIGHT).set_dataset_feature_metadata(features)
+    with pytest.raises(ValueError, match=rf"`num_points` \(100000\) is more than the {WIDTH * HEIGHT} pixels "
+                                         rf"\({WIDTH}x{HEIGHT}\) of the depth map '{DEPTH_KEY}'"):
+        VGDPConfig(num_points=100_000).set_dataset_feature_metadata(features)
 
 
 def test_unknown_depth_key_and_missing_dataset(dataset_root, tmp_path):

@@ -9,7 +9,10 @@ Examples::
     vgdp-set-camera --root ~/data/sim --fovy 45 --width 256 --height 256 --extrinsics-file T_base_cam.json
 
 The extrinsics map OpenCV camera coordinates (x right, y down, z forward, metres) to the robot base frame.
-``meta/info.json`` is rewritten atomically; everything else in it is kept.
+``meta/info.json`` is rewritten atomically; everything else in it is kept. Values that are valid but cannot be a
+real tabletop camera are refused unless ``--force`` is given: a principal point outside the image (intrinsics of
+another resolution, or cx/cy swapped with fx/fy) and a camera farther than ``MAX_CAMERA_DISTANCE_M`` from the base
+(a translation in mm instead of metres).
 """
 
 import argparse
@@ -18,7 +21,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from lerobot_vgdp.geometry.camera import CameraIntrinsics, write_camera_params
+import numpy as np
+
+from lerobot_vgdp.geometry.camera import CameraIntrinsics, validate_extrinsics, write_camera_params
+
+# A camera of a tabletop robot stands within a room's reach of its base (m); 1.5 km is a translation in mm.
+MAX_CAMERA_DISTANCE_M = 10.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--extrinsics", help="JSON 4x4 camera→base transform (metres), rows [[...],...,[0,0,0,1]]."
     )
     extrinsics.add_argument("--extrinsics-file", type=Path, help="A JSON file holding the 4x4 transform.")
+    parser.add_argument(
+        "--force", action="store_true",
+        help=f"Store a principal point outside the image or a camera over {MAX_CAMERA_DISTANCE_M:g} m from the base.",
+    )
     return parser
 
 
@@ -68,12 +80,30 @@ def _intrinsics(args: argparse.Namespace) -> CameraIntrinsics:
     return CameraIntrinsics.from_dict(_load_json(args.intrinsics, args.intrinsics_file, "intrinsics"))
 
 
+def implausible_camera(intrinsics: CameraIntrinsics, extrinsics: Any) -> list[str]:
+    """What about valid camera parameters cannot be a real tabletop camera (empty: nothing)."""
+    problems = [
+        f"the principal point {name}={value:g} is outside the image (expected 0 to {size}, the image's {side})"
+        for name, value, size, side in (("cx", intrinsics.cx, intrinsics.width, "width"),
+                                        ("cy", intrinsics.cy, intrinsics.height, "height"))
+        if not 0 <= value <= size
+    ]
+    distance = float(np.linalg.norm(validate_extrinsics(extrinsics)[:3, 3]))
+    if distance > MAX_CAMERA_DISTANCE_M:
+        problems.append(f"the camera is {distance:g} m from the robot base (expected at most "
+                        f"{MAX_CAMERA_DISTANCE_M:g} m; a translation in mm instead of metres?)")
+    return problems
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         intrinsics = _intrinsics(args)
         extrinsics = _load_json(args.extrinsics, args.extrinsics_file, "extrinsics")
+        problems = [] if args.force else implausible_camera(intrinsics, extrinsics)
+        if problems:
+            raise ValueError(f"{'; '.join(problems)}. Check the values, or pass --force to store them anyway.")
         written = write_camera_params(args.root, args.depth_key, intrinsics, extrinsics)
     except (ValueError, KeyError, FileNotFoundError) as error:
         message = error.args[0] if isinstance(error, KeyError) else error

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from lerobot_vgdp.constants import DEPTH_SUFFIX
-from lerobot_vgdp.geometry.atomic_io import write_json_atomically
+from lerobot_vgdp.geometry.atomic_io import remove_stale_temp_files, write_json_atomically
 
 INTRINSICS_INFO_KEY = "camera_intrinsics"
 EXTRINSICS_INFO_KEY = "camera_extrinsics"
@@ -245,18 +245,24 @@ def read_camera_params(features: dict[str, Any], depth_key: str) -> tuple[Camera
             f"Add the camera parameters with:\n  {_set_camera_command(depth_key)}\n"
             "or pass them to the policy (camera_intrinsics / camera_extrinsics)."
         )
-    return CameraIntrinsics.from_dict(info[INTRINSICS_INFO_KEY]), validate_extrinsics(
-        info[EXTRINSICS_INFO_KEY]
-    )
+    try:
+        return CameraIntrinsics.from_dict(info[INTRINSICS_INFO_KEY]), validate_extrinsics(info[EXTRINSICS_INFO_KEY])
+    except ValueError as error:
+        raise ValueError(
+            f"The camera parameters of the dataset feature {depth_key!r} (its 'info' in meta/info.json) are unusable: "
+            f"{error} Fix them with:\n  {_set_camera_command(depth_key)}"
+        ) from error
 
 
 def write_camera_params(
     dataset_root: str | Path, depth_key: str, intrinsics: CameraIntrinsics, extrinsics: Any
 ) -> dict[str, Any]:
-    """Stores the camera parameters in ``<root>/meta/info.json`` (atomically); returns the written entries."""
+    """Stores the camera parameters in ``<root>/meta/info.json`` (atomically, first removing the temp files of
+    killed earlier writes); returns the written entries."""
     info_path = Path(dataset_root) / "meta" / "info.json"
     if not info_path.is_file():
         raise FileNotFoundError(f"No LeRobotDataset at {dataset_root!s}: {info_path} does not exist.")
+    remove_stale_temp_files(info_path)
     with open(info_path) as file:
         dataset_info = json.load(file)
     features = dataset_info.get("features", {})

@@ -312,6 +312,14 @@ class VGDPConfig(PreTrainedConfig):
             width, height = feature_size(features[depth_key])
             check_resolution(CameraIntrinsics.from_dict(self.camera_intrinsics), width, height, depth_key,
                              self.allow_depth_resize)
+            if self.uses_pointcloud and self.num_points > width * height:
+                # The cloud would be padded by cycling through the same points (farthest_point_indices): the same
+                # input at many times the cost.
+                raise ValueError(
+                    f"`num_points` ({self.num_points}) is more than the {width * height} pixels ({width}x{height}) "
+                    f"of the depth map {depth_key!r} its cloud is sampled from; pass "
+                    f"--policy.num_points={width * height} or fewer."
+                )
         if self.workspace_bounds is None:
             self.workspace_bounds = features[depth_key].get("info", {}).get("workspace_bounds")
 
