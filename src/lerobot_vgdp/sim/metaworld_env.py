@@ -71,6 +71,9 @@ class MetaworldRGBDEnv(gym.Env):
                  episode_length: int = MAX_EPISODE_STEPS, render_mode: str = "rgb_array",
                  video_size: int | None = None, render_images: bool = True):
         self.task = canonical_task(task)
+        for name, size in (("image_size", image_size), ("video_size", video_size)):
+            if (size is not None or name == "image_size") and not (isinstance(size, int) and 16 <= size <= 1024):
+                raise ValueError(f"'{name}' must be an integer in [16, 1024], got {size!r}.")
         if not (isinstance(episode_length, int) and 1 <= episode_length <= MAX_EPISODE_STEPS):
             raise ValueError(
                 f"'episode_length' must be an integer in [1, {MAX_EPISODE_STEPS}], got {episode_length!r}."
