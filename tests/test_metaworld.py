@@ -182,3 +182,10 @@ def test_missing_metaworld_says_which_extra_to_install(monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "metaworld", None)  # an import of it now fails
     with pytest.raises(MetaworldMissingError, match=r"lerobot_policy_vgdp\[metaworld\]"):
         import_metaworld()
+
+
+def test_bad_image_size_or_episode_length_is_refused_naming_it():
+    with pytest.raises(ValueError, match=r"'image_size' must be an integer in \[16, 1024\], got 8"):
+        MetaworldRGBDEnv("push", image_size=8)
+    with pytest.raises(ValueError, match=r"'episode_length' must be an integer in \[1, 500\], got 501"):
+        MetaworldRGBDEnv("push", episode_length=501)
