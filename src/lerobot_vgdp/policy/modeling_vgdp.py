@@ -27,7 +27,7 @@ from lerobot_vgdp.geometry.pointcloud import cloud_channels
 from lerobot_vgdp.policy.configuration_vgdp import VGDPConfig
 from lerobot_vgdp.policy.diffusion_head import DiffusionHead
 from lerobot_vgdp.policy.fusion import sample_modality_dropout
-from lerobot_vgdp.policy.input_check import check_observation_shapes, expected_shapes
+from lerobot_vgdp.policy.input_check import check_finite, check_observation_shapes, expected_shapes
 from lerobot_vgdp.policy.observation_encoder import ObservationEncoder
 from lerobot_vgdp.policy.remote_serving import check_serving_features, is_serving_warmup, serving_spec
 from lerobot_vgdp.policy.training_rng import TrainingRandomness
@@ -196,9 +196,7 @@ class VGDPPolicy(PreTrainedPolicy):
             raise ValueError(
                 f"`{OBS_STATE}` must be (B, n_obs_steps={self.config.n_obs_steps}, D); got {tuple(state.shape)}."
             )
-        for key in needed:
-            if not torch.isfinite(batch[key]).all():
-                raise ValueError(f"Training batch key `{key}` contains NaN or inf values.")
+        check_finite(batch, needed)
 
     def generate_model_card(self, *args, **kwargs):
         """LeRobot's card, with a section saying what this VGDP checkpoint is and what its inputs must be."""
@@ -220,6 +218,12 @@ class VGDPPolicy(PreTrainedPolicy):
         self._queues = {key: deque(maxlen=self.config.n_obs_steps) for key in keys}
         self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
 
+    def _check_observation(self, batch: dict[str, Tensor]) -> None:
+        """The checkpoint's per-frame shapes, and every tensor the policy reads (its queues: state, images, the
+        RGB-D baseline's depth in metres, the cloud) finite (``input_check``)."""
+        check_observation_shapes(batch, self._input_shapes)
+        check_finite(batch, [key for key in self._queues if key != ACTION])
+
     @property
     def inference_model(self) -> VGDPModel:
         return self.ema_model if self.ema_model is not None else self.model
@@ -228,7 +232,7 @@ class VGDPPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """One action (B, A) from one observation, re-planning a chunk every `n_action_steps` calls."""
         batch = {k: v for k, v in batch.items() if k != ACTION}  # offline evaluation batches carry actions
-        check_observation_shapes(batch, self._input_shapes)
+        self._check_observation(batch)
         batch = self._with_missing_modalities_filled(batch)
         self._queues = populate_queues(self._queues, batch)
         if len(self._queues[ACTION]) == 0:
@@ -239,7 +243,7 @@ class VGDPPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """The next `n_action_steps` actions (B, n_action_steps, A) from a batch of observation windows."""
-        check_observation_shapes(batch, self._input_shapes)
+        self._check_observation(batch)
         warmup = is_serving_warmup(batch)
         if batch[OBS_STATE].ndim == 2:
             return self._predict_chunk_from_frame(batch, noise, warmup)
