@@ -41,6 +41,23 @@ def _isolated_caches(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("HF_LEROBOT_CALIBRATION", str(root / "calibration"))
 
 
+@pytest.fixture(autouse=True)
+def _scheduling_unchanged():
+    """A test must leave its thread's scheduling as it found it. Constructing franky's ``Robot`` raises the thread
+    to SCHED_FIFO 99 (robots/franka/franky_backend.py, "Scheduling"); left so, every later test of the process ran
+    real-time, and so did the threads they start: a simulated GELLO's serving thread then lost the CPU to the
+    Dynamixel SDK's busy wait for its answer, and LeRobot 0.6's motor check missed servos 1 and 2 (tests/test_gello.py
+    runs after the Franka tests in the same pytest-xdist worker). A test that leaves it changed fails, and the
+    scheduling is put back for the next one."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    yield
+    after = os.sched_getscheduler(0), os.sched_getparam(0)
+    if after != before:
+        os.sched_setscheduler(0, *before)
+        pytest.fail(f"the test left its thread at scheduling policy {after[0]}, priority {after[1].sched_priority} "
+                    f"(was {before[0]}, {before[1].sched_priority}): wrap it in franky_backend.thread_scheduling_kept")
+
+
 @pytest.fixture
 def sim():
     """franky-sim's simulated Franka on 127.0.0.1 (tests of the franky backend); skipped without the test extra."""

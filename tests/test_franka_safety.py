@@ -60,11 +60,13 @@ def test_the_robot_uses_its_models_limits():
 def test_forward_kinematics_matches_frankys_model():
     franky = pytest.importorskip("franky")
     pytest.importorskip("franky_sim")
+    from lerobot_vgdp.robots.franka.franky_backend import thread_scheduling_kept
     from lerobot_vgdp.robots.franka.simulated_franka import SimulatedFranka
 
     rng = np.random.default_rng(0)
     with SimulatedFranka() as sim:
-        robot = franky.Robot(sim.hostname, realtime_config=franky.RealtimeConfig.Ignore)
+        with thread_scheduling_kept():  # else this test's thread, and all later tests', ran at SCHED_FIFO 99
+            robot = franky.Robot(sim.hostname, realtime_config=franky.RealtimeConfig.Ignore)
         flange_to_ee = franky.Affine(np.array(robot.state.F_T_EE.matrix))
         for _ in range(5):
             joints = FR3_JOINT_LIMITS[:, 0] + rng.random(7) * np.ptp(FR3_JOINT_LIMITS, axis=1)

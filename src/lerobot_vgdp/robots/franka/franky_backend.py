@@ -26,12 +26,14 @@ What franky leaves to the caller, and how it is handled here:
   connecting thread (LeRobot's loop, and every thread it starts afterwards: torch's, a simulated device's) would
   run at real-time priority unasked, and a busy-waiting one starves the others: the Dynamixel SDK's wait for an
   answer kept a simulated GELLO's thread off the CPU for 0.9 s. So ``realtime=false`` gives the thread its own
-  scheduling back.
+  scheduling back (:func:`thread_scheduling_kept`, also for any other code that constructs a ``Robot``).
 """
 
+import contextlib
 import logging
 import os
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -76,6 +78,17 @@ def gripper_settings(config: FrankaConfig) -> GripperSettings:
     )
 
 
+@contextlib.contextmanager
+def thread_scheduling_kept() -> Iterator[None]:
+    """Runs the block, then gives the calling thread back the scheduling it had: constructing franky's ``Robot``
+    raises it to ``SCHED_FIFO`` 99 (module docstring, "Scheduling")."""
+    policy, parameters = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, policy, parameters)
+
+
 class FrankyBackend:
     """Joint-position control of a Franka arm and its hand over FCI; configured by :class:`FrankaConfig`."""
 
@@ -90,10 +103,12 @@ class FrankyBackend:
     def connect(self) -> None:
         franky = import_franky()
         realtime = franky.RealtimeConfig.Enforce if self.config.realtime else franky.RealtimeConfig.Ignore
-        scheduling = os.sched_getscheduler(0), os.sched_getparam(0)
+        # realtime=false: the thread keeps its own scheduling (module docstring, "Scheduling").
+        scheduling = contextlib.nullcontext() if self.config.realtime else thread_scheduling_kept()
         try:
-            self._robot = franky.Robot(self.config.robot_ip, realtime_config=realtime)
-            gripper = franky.Gripper(self.config.robot_ip)
+            with scheduling:
+                self._robot = franky.Robot(self.config.robot_ip, realtime_config=realtime)
+                gripper = franky.Gripper(self.config.robot_ip)
         except franky.RealtimeException as error:
             raise ConnectionError(
                 f"Franka: franky refuses to run without real-time scheduling ({error}). Boot a PREEMPT_RT kernel "
@@ -110,9 +125,6 @@ class FrankyBackend:
                 f"Franka: could not connect to the control box at {self.config.robot_ip} ({error}). Check the "
                 "network cable, that FCI is activated in Desk and that the joints are unlocked."
             ) from error
-        finally:
-            if not self.config.realtime:  # module docstring, "Scheduling"
-                os.sched_setscheduler(0, *scheduling)
         self._franky = franky
         self._recover_or_raise("connecting")
         self._robot.relative_dynamics_factor = self.config.relative_dynamics_factor
