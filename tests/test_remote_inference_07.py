@@ -111,6 +111,18 @@ def test_a_deployment_that_omits_or_misdeclares_the_depth_is_refused_naming_it(t
         VGDPPolicy.from_pretrained(checkpoint).validate_chunk_input_features(features)
 
 
+def test_only_lerobots_warm_up_acts_without_a_valid_image_or_cloud(tmp_path):
+    """LeRobot's server warms up on zeros (black image, no depth): VGDP runs them; any other such frame is refused."""
+    policy = VGDPPolicy.from_pretrained(tiny_checkpoint(tmp_path / "pretrained_model"))
+    preprocessor, _ = make_pre_post_processors(policy.config, pretrained_path=str(tmp_path / "pretrained_model"))
+    zeros = {"observation.state": torch.zeros(8), RGB: torch.zeros(3, HEIGHT, WIDTH),
+             DEPTH: torch.zeros(1, HEIGHT, WIDTH, dtype=torch.int32)}
+    warmup = preprocessor({**zeros, "task": "warmup"})
+    assert torch.isfinite(policy.predict_action_chunk(warmup)).all()
+    with pytest.raises(ValueError, match="VGDP needs at least one"):
+        policy.predict_action_chunk(preprocessor({**zeros, "task": "move the arm"}))
+
+
 def test_the_franka_sends_packed_depth_when_asked():
     cameras = {"front": MujocoRGBDCameraConfig(width=WIDTH, height=HEIGHT)}
     packing = Franka(FrankaConfig(backend="mujoco", cameras=cameras, depth_format="packed"))
