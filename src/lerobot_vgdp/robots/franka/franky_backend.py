@@ -22,11 +22,12 @@ What franky leaves to the caller, and how it is handled here:
 - **The gripper** runs off the control loop (:mod:`.franky_gripper`): a width target never blocks a step.
 - **Scheduling.** franky's ``Robot`` raises the thread that constructs it to ``SCHED_FIFO`` priority 99 wherever the
   process may (root, or an rtprio limit), even with ``RealtimeConfig.Ignore``, and franky's control thread, started
-  later from that thread, inherits it. With ``realtime=true`` that is the point. With ``realtime=false`` the
-  connecting thread (LeRobot's loop, and every thread it starts afterwards: torch's, a simulated device's) would
-  run at real-time priority unasked, and a busy-waiting one starves the others: the Dynamixel SDK's wait for an
-  answer kept a simulated GELLO's thread off the CPU for 0.9 s. So ``realtime=false`` gives the thread its own
-  scheduling back (:func:`thread_scheduling_kept`, also for any other code that constructs a ``Robot``).
+  later from that thread, inherits it. With ``realtime=true`` that is the point, once connected (franky refusing a
+  kernel without real-time has raised the thread already; a failed connection gives it back). With ``realtime=false``
+  the connecting thread (LeRobot's loop, and every thread it starts afterwards: torch's, a simulated device's) would
+  run at real-time priority unasked, and a busy-waiting one starves the others: the Dynamixel SDK's wait for an answer
+  kept a simulated GELLO's thread off the CPU for 0.9 s. So ``realtime=false`` gives the thread its own scheduling
+  back (:func:`thread_scheduling_kept`, also for any other code that constructs a ``Robot``).
 """
 
 import contextlib
@@ -79,13 +80,17 @@ def gripper_settings(config: FrankaConfig) -> GripperSettings:
 
 
 @contextlib.contextmanager
-def thread_scheduling_kept() -> Iterator[None]:
+def thread_scheduling_kept(restore_on_success: bool = True) -> Iterator[None]:
     """Runs the block, then gives the calling thread back the scheduling it had: constructing franky's ``Robot``
-    raises it to ``SCHED_FIFO`` 99 (module docstring, "Scheduling")."""
+    raises it to ``SCHED_FIFO`` 99 (module docstring, "Scheduling"). ``restore_on_success=False`` restores it only
+    when the block raises: a real-time arm keeps the priority it connected with, a failed connection none."""
     policy, parameters = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
         yield
-    finally:
+    except BaseException:
+        os.sched_setscheduler(0, policy, parameters)
+        raise
+    if restore_on_success:
         os.sched_setscheduler(0, policy, parameters)
 
 
@@ -103,10 +108,9 @@ class FrankyBackend:
     def connect(self) -> None:
         franky = import_franky()
         realtime = franky.RealtimeConfig.Enforce if self.config.realtime else franky.RealtimeConfig.Ignore
-        # realtime=false: the thread keeps its own scheduling (module docstring, "Scheduling").
-        scheduling = contextlib.nullcontext() if self.config.realtime else thread_scheduling_kept()
         try:
-            with scheduling:
+            # realtime=false, or no connection: the thread keeps its own scheduling (module docstring, "Scheduling").
+            with thread_scheduling_kept(restore_on_success=not self.config.realtime):
                 self._robot = franky.Robot(self.config.robot_ip, realtime_config=realtime)
                 gripper = franky.Gripper(self.config.robot_ip)
         except franky.RealtimeException as error:
