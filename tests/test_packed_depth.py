@@ -36,6 +36,7 @@ def _through_lerobots_codec(packed: np.ndarray, encoding: str) -> np.ndarray:
 
 def _as_the_server_receives_it(packed: np.ndarray) -> torch.Tensor:
     """LeRobot 0.7.1's path: raw image codec, then the runner's rgb conversion (CHW, float32 / 255, batch dim)."""
+    pytest.importorskip("lerobot.inference", reason="LeRobot 0.7's policy runner")
     from lerobot.inference import ExecutionMode, FeatureSpec, ObservationSnapshot, PolicyCapabilities, PolicyRunner
 
     received = _through_lerobots_codec(packed, "raw")
