@@ -9,6 +9,8 @@ register them itself fails here, e.g. ``--robot.type=franka``: "invalid choice: 
 
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -20,6 +22,9 @@ from documented import REPO, documented_commands
 SCRIPTS = sorted(tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"])
 BIN = Path(sys.executable).parent
 # docs/real_robot.md's simulated calibrations (MuJoCo backend, board in the scene): run as written, to hand_eye.json.
+# LeRobot's own commands the docs use (they discover the plugin themselves), and the types of the plugin each lists.
+LEROBOT_PROGRAMS = sorted({argv[0] for _, argv in documented_commands() if argv[0].startswith("lerobot-")})
+PLUGIN_TYPES = {"robot": "franka", "teleop": "gello", "policy": "vgdp", "env": "vgdp_franka"}
 SIMULATED_CALIBRATIONS = [argv for _, argv in documented_commands()
                           if argv[0] == "vgdp-calibrate-camera" and "--robot.backend=mujoco" in argv]
 
@@ -38,6 +43,18 @@ def run_fresh(argv: list[str], cwd: Path, timeout_s: float) -> subprocess.Comple
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_every_console_script_answers_help_from_a_fresh_shell(script, tmp_path):
     assert f"usage: {script}" in run_fresh([script, "--help"], tmp_path, 120).stdout
+
+
+@pytest.mark.slow  # each imports torch and LeRobot: ~20-60 s on 2 busy cores
+@pytest.mark.parametrize("program", LEROBOT_PROGRAMS)
+def test_a_documented_lerobot_command_lists_the_plugins_types_from_a_fresh_shell(program, tmp_path):
+    if shutil.which(program, path=str(BIN)) is None:
+        pytest.skip(f"{program} is not a command of this LeRobot release")
+    printed = run_fresh([program, "--help"], tmp_path, 300).stdout
+    assert f"usage: {program}" in printed
+    for kind, name in PLUGIN_TYPES.items():
+        listed = re.search(rf"--{kind}\.type \{{([^}}]*)\}}", printed)
+        assert listed is None or name in listed[1].split(","), f"--{kind}.type lists {listed[1]}, not {name}"
 
 
 def test_vgdp_configs_lists_the_shipped_configs_from_a_fresh_shell(tmp_path):
