@@ -11,6 +11,7 @@ import re
 import shlex
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from lerobot_vgdp.lerobot_compat import is_lerobot_07
 if not is_lerobot_07():
     pytest.skip("LeRobot 0.7's remote inference", allow_module_level=True)
 import draccus  # noqa: E402
+from lerobot.configs import parser  # noqa: E402
 from lerobot.inference import FeatureSpec  # noqa: E402
 from lerobot.policies.factory import make_pre_post_processors  # noqa: E402
 from lerobot.policies.utils import prepare_observation_for_inference  # noqa: E402
@@ -168,6 +170,17 @@ def _run(command: list[str], cwd: Path, timeout_s: float) -> subprocess.Complete
     return subprocess.run(command, cwd=cwd, env=environment(), capture_output=True, text=True, timeout=timeout_s)
 
 
+def _build_rollout_context(command: list[str], monkeypatch) -> None:
+    """``lerobot-rollout``'s parsing and context setup for ``command``, without its control loop."""
+    from lerobot.rollout.configs import RolloutConfig
+
+    def parsed(config: RolloutConfig) -> RolloutConfig:
+        return config
+
+    monkeypatch.setattr(sys, "argv", command)
+    context.build_rollout_context(parser.wrap()(parsed)(), threading.Event())
+
+
 def _output(completed: subprocess.CompletedProcess) -> str:
     return completed.stdout + completed.stderr
 
@@ -186,7 +199,7 @@ def _local_chunk(policy, preprocessor, postprocessor, record) -> torch.Tensor:
 @pytest.mark.slow  # a server and two rollouts, each importing LeRobot, then a 10 s control loop: about two minutes
 @pytest.mark.xdist_group("simulated_hardware")  # it drives the simulated Franka (tests/conftest.py)
 @pytest.mark.timeout(420)
-def test_lerobot_rollout_drives_the_simulated_franka_through_lerobots_policy_server(tmp_path):
+def test_lerobot_rollout_drives_the_simulated_franka_through_lerobots_policy_server(tmp_path, monkeypatch):
     write_deployment, serve, rollout = _dry_run_commands(free_port())
     checkpoint = tiny_checkpoint(tmp_path / next(a.split("=", 1)[1] for a in write_deployment
                                                  if a.startswith("--checkpoint=")))
@@ -200,11 +213,12 @@ def test_lerobot_rollout_drives_the_simulated_franka_through_lerobots_policy_ser
         driven = _run([*rollout, f"--robot.command_log_path={command_log}", "--robot.max_observation_age_s=2"],
                       tmp_path, timeout_s=150)
         assert driven.returncode == 0 and "Rollout finished" in _output(driven), _output(driven)[-6000:]
-        unpacked = _run([a for a in rollout if a != "--robot.depth_format=packed"], tmp_path, timeout_s=150)
+        # The server expects the packed depth a robot without packing does not send: lerobot-rollout's own setup
+        # (in this process, which saves a third interpreter start) refuses it before any request, naming it.
+        with pytest.raises(ValueError, match=f"Remote observation features differ: expected .*'{PACKED}'"):
+            _build_rollout_context([a for a in rollout if a != "--robot.depth_format=packed"], monkeypatch)
     finally:
         stop(server)
-    # The server expected the packed depth the robot did not send: refused before any request, naming it.
-    assert unpacked.returncode != 0 and PACKED in _output(unpacked), _output(unpacked)[-4000:]
     assert "is missing or invalid" not in server_out.read_text()  # every chunk saw a valid image and cloud
 
     recorded = [dict(np.load(path)) for path in sorted(records.glob("*.npz"))]
