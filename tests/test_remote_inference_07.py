@@ -144,6 +144,15 @@ def test_the_franka_sends_packed_depth_when_asked():
         FrankaConfig(backend="mujoco", depth_format="jpeg")
 
 
+def test_packing_is_refused_where_lerobot_has_no_remote_inference(monkeypatch):
+    """A robot on LeRobot 0.6 (async inference, which carries uint16 depth as it is) is told to keep mm."""
+    from lerobot_vgdp.robots.franka import config_franka
+
+    monkeypatch.setattr(config_franka, "is_lerobot_07", lambda: False)
+    with pytest.raises(ValueError, match="depth_format=packed is for LeRobot 0.7's remote inference"):
+        FrankaConfig(backend="mujoco", depth_format="packed")
+
+
 def _dry_run_commands(port: int) -> list[list[str]]:
     """Section 11's LeRobot 0.7 dry run, split as the shell would, with ``port`` for the documented one."""
     text = GUIDE.read_text(encoding="utf-8")
