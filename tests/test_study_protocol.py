@@ -163,7 +163,7 @@ def wait_for(path: Path, process: subprocess.Popen, timeout: float) -> None:
 @pytest.mark.slow
 def test_smoke_study_killed_mid_training_resumes_from_its_checkpoint_and_results_alone_rebuild_the_report(tmp_path):
     # one variant, 30 steps with a checkpoint at 15, so that the kill lands mid-training
-    study = write_study(tmp_path, train__steps=30, train__save_freq=15, train__log_freq=5,
+    study = write_study(tmp_path, train__steps=30, train__save_freq=15, train__log_freq=5, eval__checkpoints=[15],
                         policies={"vgdp": {"config": str(PRESET_DIR / "../vgdp_cpu.json")}})
     output, work = tmp_path / "results", tmp_path / "work"
     command = study_command(study, output, work)
@@ -187,8 +187,9 @@ def test_smoke_study_killed_mid_training_resumes_from_its_checkpoint_and_results
     assert [a["start_step"] for a in train["attempts"]] == [0, 15]
     assert f"{START_MARKER} 15" in (vgdp_work / "train.log").read_text()  # resumed from its checkpoint
     assert train["steps"] == 30 and [p["step"] for p in train["loss_curve"]] == list(range(5, 31, 5))
-    assert all((vgdp / name).is_file() for name in SMOKE_RESULTS)
-    for name in SMOKE_RESULTS[1:]:
+    assert all((vgdp / name).is_file() for name in [*SMOKE_RESULTS, "step-15/iid/eval_info.json",
+                                                    "step-15/ood/eval_info.json"])
+    for name in [*SMOKE_RESULTS[1:], "step-15/iid/eval_info.json"]:
         content = json.loads((vgdp / name).read_text())
         assert (content.get("vgdp_study") or content)["run_id"] == train["run_id"]
 
@@ -203,9 +204,10 @@ def test_smoke_study_killed_mid_training_resumes_from_its_checkpoint_and_results
     for heading in ("Table V", "Summary (Table I)", "Table II", "Table III", "Fig. 1", "Modality reliance", "Training",
                     "Modality reliance over training", "Condition scale"):
         assert heading in markdown
+    assert [[point["step"] for point in cell["points"]] for cell in report["curves"]["cells"]] == [[15, 30]] * 2
     plots = sorted(p.name for p in (output / "plots").glob("*.png"))
-    assert plots == ["fig1_success_vs_gap.png", "reliance.png", "reliance_over_training.png", "success.png",
-                     "training_loss.png"]
+    assert plots == ["fig1_success_vs_gap.png", "learning_curves.png", "reliance.png", "reliance_over_training.png",
+                     "success.png", "training_loss.png"]
     # every checkpoint saved on the way was diagnosed by the training it came from, then deleted
     assert sorted(path.name for path in (vgdp / "reliance_by_step").iterdir()) == ["15.json"]
     assert {json.loads(path.read_text())["run_id"] for path in (vgdp / "reliance_by_step").iterdir()} == {

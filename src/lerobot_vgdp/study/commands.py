@@ -9,13 +9,14 @@ from lerobot_vgdp.study.processes import cli_command
 def lerobot_eval_command(checkpoint: Path, task: str, level: int, split: str, *, image_size: int, episodes: int,
                          device: str, output_dir: Path, seed: int | None = None, episode_length: int | None = None,
                          depth_noise: str = "none", camera_fault: str = "none",
-                         program: list[str] | None = None) -> list[str]:
+                         program: list[str] | None = None, env: str = "vgdp_franka") -> list[str]:
     """Optional settings at their defaults (None, "none") are left out, so commands of cells from before they
-    existed still read the same."""
+    existed still read the same. Meta-World (``env="vgdp_metaworld"``) has no level or split to pass."""
     optional = {"--env.depth_noise": depth_noise, "--env.camera_fault": camera_fault}
+    scene = [f"--env.level={level}", f"--env.split={split}"] if env == "vgdp_franka" else []
     return [
-        *(program or cli_command("lerobot-eval")), f"--policy.path={checkpoint}", "--env.type=vgdp_franka",
-        f"--env.task={task}", f"--env.level={level}", f"--env.split={split}", f"--env.image_size={image_size}",
+        *(program or cli_command("lerobot-eval")), f"--policy.path={checkpoint}", f"--env.type={env}",
+        f"--env.task={task}", *scene, f"--env.image_size={image_size}",
         *(f"{flag}={value}" for flag, value in optional.items() if value != "none"),
         *([] if episode_length is None else [f"--env.episode_length={episode_length}"]),
         f"--eval.n_episodes={episodes}", "--eval.batch_size=1", f"--policy.device={device}",

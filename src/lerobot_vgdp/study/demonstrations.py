@@ -5,7 +5,7 @@ import logging
 from pathlib import Path
 
 from lerobot_vgdp.study.layout import DEPTH_NOISE_DIR
-from lerobot_vgdp.study.preset import StudyPreset
+from lerobot_vgdp.study.preset import FRANKA_ENV, StudyPreset
 from lerobot_vgdp.study.processes import cli_command, run_logged
 
 logger = logging.getLogger(__name__)
@@ -44,8 +44,9 @@ class Demonstrations:
             return root
         episodes = self.preset.demos.episodes if kind == "train" else self.preset.reliance.episodes
         seed = self.preset.demos.seed if kind == "train" else self.preset.reliance.seed
+        scene = ([f"--level={level}", "--split=iid"] if self.preset.env == FRANKA_ENV else ["--env=metaworld"])
         command = [
-            *cli_command("vgdp-generate-demos"), f"--task={task}", f"--level={level}", "--split=iid",
+            *cli_command("vgdp-generate-demos"), f"--task={task}", *scene,
             f"--episodes={episodes}", f"--root={root}", f"--image-size={self.preset.demos.image_size}",
             f"--seed={seed}", f"--repo-id={repo_id(task, level, kind, depth_noise)}",
             *noise_args("--depth-noise", depth_noise),

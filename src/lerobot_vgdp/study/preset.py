@@ -29,6 +29,12 @@ shared budget gets more for every policy alike); a run that two entries give dif
 (each a multiple of ``train.save_freq``) are kept and evaluated on the same episodes as its last one, and a step at
 or beyond a run's own steps is left out (its last checkpoint is evaluated anyway).
 
+``"env": "vgdp_metaworld"`` runs the study on Meta-World with depth instead of the simulated Franka
+(``"vgdp_franka"``, the default): its tasks as LeRobot names them (``box-close-v3``), one level (0) and one split
+(``iid``), no depth-noise model; the demonstrations are its scripted policies' (``vgdp-generate-demos
+--env=metaworld``), and each policy's training config is used without its ``env`` section (the study never
+evaluates during training).
+
 An optional ``"baseline": {"preset": "<other>", "policies": [...]}`` reports those variants' cells of the other
 preset's results beside this preset's own, on the same protocol (``study/baseline.py``): controlled runs that
 change one thing from a policy already trained need not train it again.
@@ -43,6 +49,9 @@ from typing import Any
 
 from lerobot_vgdp.configs import PRESET_DIR
 from lerobot_vgdp.constants import DEPTH_NOISE_NAMES, LEVELS, SPLITS, TASK_NAMES, check_choices
+from lerobot_vgdp.envs.metaworld_tasks import task_names as metaworld_task_names
+
+FRANKA_ENV, METAWORLD_ENV = "vgdp_franka", "vgdp_metaworld"
 
 
 class PresetError(ValueError):
@@ -200,6 +209,7 @@ class StudyPreset:
         cells: Sub-grids whose union is the grid (see the module docstring); empty: the whole product.
         baseline: Another preset's cells to report beside this one's (None: none). It trains nothing, so it is
             not part of ``study.json``.
+        env: The benchmark, ``FRANKA_ENV`` or ``METAWORLD_ENV`` (``--env.type`` of the evaluation).
     """
 
     name: str
@@ -216,6 +226,7 @@ class StudyPreset:
     depth_noise: tuple[str, ...] = ("none",)
     cells: tuple[CellSpec, ...] = ()
     baseline: BaselineSpec | None = None
+    env: str = FRANKA_ENV
 
     def runs(self) -> list[Run]:
         """Every training of the study, in the order the study does them (each once)."""
@@ -268,6 +279,8 @@ class StudyPreset:
             content["train"].pop("seeds")
         if not self.eval.checkpoints:
             content["eval"].pop("checkpoints")
+        if self.env == FRANKA_ENV:
+            content.pop("env")
         return json.loads(json.dumps(content, default=str))
 
 
@@ -297,13 +310,16 @@ def load_preset(name_or_path: str | Path) -> StudyPreset:
         raise PresetError(f"Study file {path} is not valid JSON: {error}") from error
     where = f"study file {path}"
     _check_keys(raw, StudyPreset, where)
+    env = raw.get("env", FRANKA_ENV)
+    if env not in (FRANKA_ENV, METAWORLD_ENV):
+        raise PresetError(f"{where}: 'env' must be {FRANKA_ENV!r} or {METAWORLD_ENV!r}, got {env!r}.")
     policies = raw.get("policies") or {}
     if not isinstance(policies, dict) or not policies:
         raise PresetError(f"{where}: 'policies' must map at least one variant name to {{'config': ...}}.")
     preset = StudyPreset(
         name=_typed(raw, "name", str, where),
         description=raw.get("description", ""),
-        tasks=_choices(raw, "tasks", TASK_NAMES, where),
+        tasks=_choices(raw, "tasks", TASK_NAMES if env == FRANKA_ENV else tuple(metaworld_task_names()), where),
         levels=_choices(raw, "levels", LEVELS, where),
         splits=_choices(raw, "splits", SPLITS, where),
         demos=_section(raw, "demos", DemoSpec, where),
@@ -313,7 +329,12 @@ def load_preset(name_or_path: str | Path) -> StudyPreset:
         policies={name: _policy(name, spec, path.parent, where) for name, spec in policies.items()},
         device=raw.get("device", "cpu"),
         depth_noise=_choices(raw, "depth_noise", DEPTH_NOISE_NAMES, where) if "depth_noise" in raw else ("none",),
+        env=env,
     )
+    single = (preset.levels, preset.splits, preset.depth_noise)
+    if env == METAWORLD_ENV and single != ((0,), ("iid",), ("none",)):
+        raise PresetError(f"{where}: Meta-World has one level, one split and no depth-noise model: 'levels', 'splits' "
+                          f"and 'depth_noise' must be [0], ['iid'] and ['none'], got {[list(v) for v in single]}.")
     cells = tuple(_cell(index, cell, preset, where) for index, cell in enumerate(raw.get("cells") or []))
     baseline = _baseline(raw["baseline"], preset, f"{where}, section 'baseline'") if "baseline" in raw else None
     uncheckpointed = [step for step in preset.eval.checkpoints if step < 1 or step % preset.train.save_freq]

@@ -50,7 +50,7 @@ from lerobot_vgdp.study.layout import (
     curve_point_dir,
     run_dir,
 )
-from lerobot_vgdp.study.preset import Run, StudyPreset
+from lerobot_vgdp.study.preset import FRANKA_ENV, Run, StudyPreset
 from lerobot_vgdp.study.processes import StudyStepError, cli_command, exclusive_use, run_logged
 from lerobot_vgdp.study.provenance import hardware, measurement_record, project_commit
 from lerobot_vgdp.study.training_log import (
@@ -198,18 +198,31 @@ class PresetStudy:
         state = self.checkpoint(run) / "training_state" / "training_step.json"
         return json.loads(state.read_text())["step"] if state.is_file() else 0
 
+    def training_config(self, run: Run) -> Path:
+        """The variant's training config; on Meta-World a copy without its ``env`` section (a simulated-Franka
+        env there is never used: the study evaluates after training), written once into the run's work dir."""
+        config = self.preset.policies[run.policy].config
+        if self.preset.env == FRANKA_ENV:
+            return config
+        path = self.run_work_dir(run) / f"{config.stem}_without_env.json"
+        content = {key: value for key, value in json.loads(config.read_text()).items() if key != "env"}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomically(path, content)
+        return path
+
     def train_command(self, run: Run, dataset: Path) -> list[str]:
         p, policy = self.preset, self.preset.policies[run.policy]
+        env = ([f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
+                *noise_args("--env.depth_noise", run.depth_noise)] if p.env == FRANKA_ENV else [])
         return [
-            *cli_command("lerobot-train"), f"--config_path={policy.config}",
+            *cli_command("lerobot-train"), f"--config_path={self.training_config(run)}",
             f"--dataset.repo_id={repo_id(run.task, run.level, 'train', run.depth_noise)}",
             f"--dataset.root={dataset}",
             f"--output_dir={self.run_work_dir(run) / 'train'}", f"--steps={p.steps_of(run)}",
             f"--batch_size={p.train.batch_size}", f"--seed={run.seed}", f"--save_freq={p.train.save_freq}",
             f"--log_freq={p.train.log_freq}", f"--num_workers={p.train.num_workers}", "--env_eval_freq=0",
             *no_experiment_tracker(), f"--policy.device={p.device}", "--policy.push_to_hub=false",
-            f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
-            *noise_args("--env.depth_noise", run.depth_noise), *p.train.args, *policy.args,
+            *env, *p.train.args, *policy.args,
         ]
 
     def train(self, run: Run, dataset: Path) -> None:
@@ -284,7 +297,7 @@ class PresetStudy:
         return lerobot_eval_command(
             (checkpoint or self.checkpoint(run)) / "pretrained_model", run.task, run.level, split,
             image_size=p.demos.image_size, episodes=p.eval.episodes, device=p.device, output_dir=output_dir,
-            seed=p.eval.seed, episode_length=p.eval.episode_length, depth_noise=run.depth_noise,
+            seed=p.eval.seed, episode_length=p.eval.episode_length, depth_noise=run.depth_noise, env=p.env,
         )
 
     def evaluate(self, run: Run, split: str, run_id: str, step: int | None = None,
