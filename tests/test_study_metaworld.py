@@ -77,7 +77,8 @@ def test_a_metaworld_study_runs_end_to_end_through_the_stock_commands(tmp_path):
     import sys
 
     study = write_study(tmp_path, **{**METAWORLD, "tasks": ["reach-v3"]},
-                        demos={"episodes": 1, "image_size": 32, "seed": 0}, eval={"episodes": 1, "seed": 1000000, "episode_length": 10},
+                        demos={"episodes": 1, "image_size": 32, "seed": 0},
+                        eval={"episodes": 1, "seed": 1000000, "episode_length": 10},
                         reliance={"episodes": 1, "frames": 4, "seed": 100000},
                         policies={"vgdp": {"config": str(load_preset("smoke").policies["vgdp"].config)}})
     output = tmp_path / "results"
