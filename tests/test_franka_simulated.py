@@ -165,7 +165,7 @@ def _ramp_and_reflex(sim: SimulatedFranka, robot: Franka) -> None:
 def test_a_reflex_mid_motion_is_reported_once_and_the_session_stops_cleanly(sim, connect, caplog):
     robot = connect()
     _ramp_and_reflex(sim, robot)
-    with pytest.raises(FrankaMotionError, match=r"motion aborted by reflex.*cartesian_reflex.*recovered") as raised:
+    with pytest.raises(FrankaMotionError, match=r"(?s)motion aborted by reflex.*cartesian_reflex.*recovered") as raised:
         _step(robot, HOME_QPOS + np.array([0.1, 0, 0, 0, 0, 0, 0]), GRIPPER_MAX_WIDTH)
     assert "franky" in type(raised.value.__cause__).__module__  # franky's own ControlException, chained
     assert not sim.in_reflex, "the controller was left in the reflex state"
@@ -181,7 +181,7 @@ def test_a_reflex_met_while_holding_stops_the_session_at_the_next_step(sim, conn
     _ramp_and_reflex(sim, robot)
     robot.hold()  # reports and recovers, never raises
     assert not sim.in_reflex
-    with pytest.raises(FrankaMotionError, match=r"motion aborted by reflex.*met while holding the arm"):
+    with pytest.raises(FrankaMotionError, match=r"(?s)motion aborted by reflex.*met while holding the arm"):
         _step(robot, HOME_QPOS + np.array([0.1, 0, 0, 0, 0, 0, 0]), GRIPPER_MAX_WIDTH)
     _step(robot, HOME_QPOS, GRIPPER_MAX_WIDTH)  # raised once: the step after it moves the arm again
     robot.disconnect()
