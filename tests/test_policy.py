@@ -142,6 +142,14 @@ def test_ema_copies_batchnorm_statistics():
     assert running_means and all(torch.equal(e, m) and m.abs().sum() > 0 for e, m in running_means)
 
 
+def test_dp3s_horizon_of_four_trains_and_acts_on_a_three_level_unet():
+    # LeRobot's UNet halves the sequence between levels only: 4 -> 2 -> 1 on three levels (DP3: 4 predicted, 3 run)
+    policy = VGDPPolicy(small_config(down_dims=(16, 32, 64), horizon=4, n_action_steps=3))
+    assert torch.isfinite(policy.forward(training_batch(policy.config))[0])
+    action = policy.eval().select_action(online_frame(training_batch(policy.config)))
+    assert action.shape == (4, 8) and len(policy._queues["action"]) == 2
+
+
 def test_select_action_without_point_cloud_uses_the_dropout_path_and_logs_once(caplog):
     policy = VGDPPolicy(small_config()).eval()
     frame = online_frame(training_batch(policy.config))
@@ -201,8 +209,9 @@ def test_config_errors():
         VGDPConfig(encoder="vit")
     with pytest.raises(ValueError, match="modality_dropout_p"):
         VGDPConfig(modality_dropout_p=0.7)
-    with pytest.raises(ValueError, match="horizon"):
+    with pytest.raises(ValueError, match=r"`horizon` \(10\) must be a multiple of 2\*\*\(len\(down_dims\) - 1\) = 4"):
         VGDPConfig(horizon=10)
+    assert VGDPConfig(horizon=4, n_action_steps=3).horizon == 4  # DP3's horizon on the three-level UNet
     config = small_config()
     del config.input_features["observation.images.front_depth"]
     with pytest.raises(ValueError, match="front_depth"):

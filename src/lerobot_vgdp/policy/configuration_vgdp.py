@@ -227,10 +227,12 @@ class VGDPConfig(PreTrainedConfig):
                 f"`n_action_steps` ({self.n_action_steps}) must be <= horizon - n_obs_steps + 1 "
                 f"({self.horizon - self.n_obs_steps + 1})."
             )
-        if self.horizon % 2 ** len(self.down_dims) != 0:
+        # LeRobot's UNet halves the sequence between its levels, not after the last (LeRobot's own DiffusionConfig
+        # asks for a multiple of 2**len(down_dims), which refuses DP3's horizon 4 on three levels for no reason).
+        if self.horizon % 2 ** (len(self.down_dims) - 1) != 0:
             raise ValueError(
-                f"`horizon` ({self.horizon}) must be a multiple of 2**len(down_dims) = {2 ** len(self.down_dims)} "
-                "(the UNet halves the sequence at each level)."
+                f"`horizon` ({self.horizon}) must be a multiple of 2**(len(down_dims) - 1) = "
+                f"{2 ** (len(self.down_dims) - 1)} (the UNet halves the sequence between its levels)."
             )
         if self.fusion_dim % self.fusion_num_heads != 0:
             raise ValueError(f"`fusion_dim` ({self.fusion_dim}) must be divisible by `fusion_num_heads`.")
