@@ -101,16 +101,17 @@ def load_results(runs_dir: str | Path) -> list[CellResult]:
     results = []
     for directory in all_run_dirs(runs_dir):
         policy, task, level, noise, seed = parse_run_dir(directory)
-        curve = sorted(directory.glob(f"{CHECKPOINT_STEP_DIR}*/*/{EVAL_INFO}"))
-        for path in [*sorted(directory.glob(f"*/{EVAL_INFO}")), *curve]:
-            step = path.parent.parent.name.removeprefix(CHECKPOINT_STEP_DIR) if path in curve else None
+        last = [(path, None) for path in sorted(directory.glob(f"*/{EVAL_INFO}"))]
+        curve = [(path, int(path.parent.parent.name.removeprefix(CHECKPOINT_STEP_DIR)))
+                 for path in sorted(directory.glob(f"{CHECKPOINT_STEP_DIR}*/*/{EVAL_INFO}"))]
+        for path, step in [*last, *curve]:
             info = json.loads(path.read_text())
             outcomes = _episode_outcomes(info)
             results.append(CellResult(
                 policy=policy_label(policy, noise), task=task, level=level, split=path.parent.name,
                 pc_success=float(info["overall"]["pc_success"]), n_episodes=int(info["overall"]["n_episodes"]),
                 seed=seed, outcomes=outcomes if len(outcomes) == int(info["overall"]["n_episodes"]) else (),
-                eval_seed=_evaluation_seed(path, info), step=None if step is None else int(step),
+                eval_seed=_evaluation_seed(path, info), step=step,
             ))
     return results
 
