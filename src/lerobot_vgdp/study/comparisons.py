@@ -121,9 +121,11 @@ def compare(cells_a: list, cells_b: list) -> dict:
     result = {"success": [100 * successes / episodes for successes, episodes in counts],
               "episodes": [episodes for _, episodes in counts], "seeds": [len(cells_a), len(cells_b)]}
     if _same_scenes(cells_a, cells_b):
-        scale_a, scale_b = len(cells_b), len(cells_a)  # per-scene differences in units of 1 / (seeds_a × seeds_b)
-        per_scene = zip(*(c.outcomes for c in cells_a), strict=True), zip(*(c.outcomes for c in cells_b), strict=True)
-        result["p_scene"] = sign_flip_p([scale_a * sum(a) - scale_b * sum(b) for a, b in zip(*per_scene, strict=True)])
+        successes_a, successes_b = ([sum(scene) for scene in zip(*(c.outcomes for c in cells), strict=True)]
+                                    for cells in sides)
+        # each scene's difference of the two mean successes, in units of 1 / (seeds_a × seeds_b)
+        result["p_scene"] = sign_flip_p([len(cells_b) * a - len(cells_a) * b
+                                         for a, b in zip(successes_a, successes_b, strict=True)])
     else:
         result["p_fisher"] = fisher_exact_p(*counts[0], *counts[1])
     if len(cells_a) > 1 and len(cells_b) > 1:

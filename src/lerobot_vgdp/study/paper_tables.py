@@ -16,7 +16,7 @@ The paper's columns are matched to this project's policies by their ``paper row`
 number of ours comes from the report dict; nothing here computes a result.
 """
 
-from lerobot_vgdp.study.layout import policy_and_noise
+from lerobot_vgdp.study.layout import policy_and_noise, policy_label
 from lerobot_vgdp.study.markdown import markdown_table, success_with_interval
 from lerobot_vgdp.study.paper_numbers import (
     PAPER_ANALOGUES,
@@ -151,13 +151,13 @@ def _seed_counts(report: dict) -> dict[tuple, int]:
             for row in report.get("seeds") or []}
 
 
-def _front_cell(report: dict, policy: str, noise: str, task: str, level: int) -> str:
-    """``IID / OOD`` success of a policy's cell, and its seeds where more than one."""
-    cells, seeds, label = _cells(report), _seed_counts(report), policy if noise == "none" else f"{policy}+{noise}"
-    found = [cells.get((policy, noise, task, level, split)) for split in report["splits"]]
+def _front_cell(cells: dict, seeds: dict, splits: list[str], policy: str, noise: str, task: str, level: int) -> str:
+    """``IID / OOD`` success of a policy's cell (``cells``: :func:`_cells`), and its seeds (``seeds``:
+    :func:`_seed_counts`) where more than one."""
+    found = [cells.get((policy, noise, task, level, split)) for split in splits]
     if not any(found):
         return "—"
-    count = max(seeds.get((label, task, level, split), 1) for split in report["splits"])
+    count = max(seeds.get((policy_label(policy, noise), task, level, split), 1) for split in splits)
     text = " / ".join("—" if cell is None else f"{cell['pc_success']:.0f}" for cell in found)
     return text + (f" ({count} seeds)" if count > 1 else "")
 
@@ -166,13 +166,14 @@ def front_table(reports: dict[str, dict]) -> list[str]:
     """Every study's cells in one table (see the module docstring); ``reports``: study name → report."""
     rows, quoted = [], set()
     for name, report in reports.items():
-        paper_row_of, cells = _paper_row_of(report), _cells(report)
+        paper_row_of, cells, seeds = _paper_row_of(report), _cells(report), _seed_counts(report)
         steps = "/".join(str(s) for s in sorted({run["steps"] for run in report.get("runs", []) if run.get("steps")}))
         marked = "†" if report.get("code_marks") else ""
-        for task, level, noise in sorted({(c[2], c[3], c[1]) for c in cells}, key=lambda k: (k[0], k[1], k[2])):
+        for task, level, noise in sorted({(c[2], c[3], c[1]) for c in cells}):
             label = f"{task} L{level}" + ("" if noise == "none" else f", {noise} depth")
             rows.append([f"**{label}**", f"`{name}`{marked}, {steps} steps",
-                         *(_front_cell(report, policy, noise, task, level) for policy in FRONT_POLICIES)])
+                         *(_front_cell(cells, seeds, report["splits"], policy, noise, task, level)
+                           for policy in FRONT_POLICIES)])
             paper = _paper_for_task(task, level, paper_row_of, list(FRONT_POLICIES), report["splits"])
             if paper and noise == "none" and paper[0] not in quoted:  # once, under the first row it fits
                 quoted.add(paper[0])
