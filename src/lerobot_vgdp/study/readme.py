@@ -31,6 +31,7 @@ from lerobot_vgdp.study.report_markdown import (
 )
 
 BLOCKS = ("results", "summary")
+PAIRED_KEYS = ("policies", "success", "episodes", "seeds")  # a comparison's entries with one value per side
 
 
 def begin_marker(preset: str, block: str = "results") -> str:
@@ -50,8 +51,8 @@ def _vgdp_policy(report: dict) -> str | None:
 
 def _against_vgdp(report: dict) -> list[tuple[str, str, str, int, str, dict]]:
     """(policy, the VGDP it is compared with, task, level, split, their comparison of ``report["comparisons"]``)
-    per other cell; a cell is compared with VGDP's on the same depth noise. The comparison's ``success`` and
-    ``seeds`` are reordered to put the other policy first."""
+    per other cell; a cell is compared with VGDP's on the same depth noise. The comparison's two-sided entries
+    (``PAIRED_KEYS``) are reordered to put the other policy first."""
     vgdp = _vgdp_policy(report)
     pairs = []
     for test in report.get("comparisons") or []:
@@ -60,7 +61,7 @@ def _against_vgdp(report: dict) -> list[tuple[str, str, str, int, str, dict]]:
         if reference not in (first, second):
             continue
         order = [0, 1] if second == reference else [1, 0]
-        ordered = {**test, **{key: [test[key][i] for i in order] for key in ("success", "seeds", "policies")}}
+        ordered = {**test, **{key: [test[key][i] for i in order] for key in PAIRED_KEYS}}
         pairs.append((ordered["policies"][0], reference, test["task"], test["level"], test["split"], ordered))
     return sorted(pairs, key=lambda pair: pair[:5])
 
