@@ -102,8 +102,8 @@ def fig1_figure(report: dict) -> plt.Figure | None:
     figure, axis = plt.subplots(figsize=(4.2, 3.4))
     markers = "osD^v<>p"  # points of equal value stay apart by their shape
     for index, (policy, point) in enumerate(points.items()):
-        axis.scatter(point["mean_success"], point["iid_ood_gap"], s=50, color=policy_color(policy, list(points)),
-                     marker=markers[index % len(markers)], label=policy, alpha=0.8)
+        axis.scatter(point["mean_success"], point["iid_ood_gap"], s=60, facecolors="none", linewidths=1.5,
+                     edgecolors=policy_color(policy, list(points)), marker=markers[index % len(markers)], label=policy)
     figure.legend(*axis.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 1.0),
                   ncol=min(len(points), 3), fontsize="small", frameon=False)
     axis.axhline(0, color="black", linewidth=0.5)
