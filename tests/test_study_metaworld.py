@@ -8,10 +8,13 @@ from pathlib import Path
 import pytest
 from test_study_protocol import write_study
 
+from lerobot_vgdp.envs.metaworld_tasks import difficulty
 from lerobot_vgdp.study import demonstrations
+from lerobot_vgdp.study.paper_numbers import dp3_metaworld
 from lerobot_vgdp.study.preset import PresetError, load_preset
 from lerobot_vgdp.study.preset_study import PresetStudy
 
+ROOT = Path(__file__).resolve().parents[1]
 METAWORLD = {"env": "vgdp_metaworld", "tasks": ["box-close-v3"], "levels": [0], "splits": ["iid"]}
 
 
@@ -71,6 +74,31 @@ def test_the_shipped_budget_search_is_box_close_on_dp3s_protocol_with_a_curve():
         assert budget.policies[f"{name}_horizon4"].config == budget.policies[name].config
         assert budget.policies[f"{name}_horizon4"].args == ("--policy.horizon=4", "--policy.n_action_steps=3")
     assert all(budget.curve_steps(run) == (1500, 3000) for run in budget.runs())
+
+
+def committed_expert_success() -> dict[str, float]:
+    """Scripted-expert success (%) per task, as benchmarks/expert_success.py committed it."""
+    rows = (ROOT / "benchmarks" / "results" / "expert_success_metaworld.txt").read_text().splitlines()
+    return {cells[1]: float(cells[3]) for line in rows if line.startswith("| ") and
+            (cells := [cell.strip() for cell in line.split("|")])[3].replace(".", "").isdigit()}
+
+
+def test_the_shipped_table_follows_dp3s_protocol_on_one_task_per_group_that_dp3_separates():
+    table = load_preset("cpu_metaworld")
+    budget = load_preset("cpu_metaworld_budget")
+    assert table.env == "vgdp_metaworld" and "box-close-v3" in table.tasks
+    groups = [difficulty(task) for task in table.tasks]
+    assert sorted(groups) == sorted(["easy", "medium", "hard", "very_hard"]), groups
+    expert = committed_expert_success()
+    for task in table.tasks:
+        assert expert[task.removesuffix("-v3")] >= 90, task
+        _, published = dp3_metaworld(task)
+        assert published["DP3 (PC-only)"] > published["DP (RGB-only)"], task
+    assert (table.demos.episodes, table.eval.episodes, table.train.steps) == (10, 50, budget.train.steps)
+    assert set(table.policies) == {"dp", "dp3", "vgdp"}
+    for name, variant in table.policies.items():  # DP3's horizon for every policy alike
+        assert variant.args == budget.policies["dp3_horizon4"].args, name
+    assert table.train.args == budget.train.args and table.demos == budget.demos
 
 
 @pytest.mark.slow
