@@ -26,6 +26,19 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> list[str]:
     return [_row(header), _row(["---"] * len(header)), *(_row(row) for row in rows), ""]
 
 
+def titled_table(title: str, header: list[str], rows: list[list[str]], text: str = "") -> list[str]:
+    """A ``###`` section: its title, the paragraph that says how to read it, the table; nothing at all where the table
+    has no rows (the study measured nothing of the kind)."""
+    if not rows:
+        return []
+    return [f"### {title}", "", *([text, ""] if text else []), *markdown_table(header, rows)]
+
+
+def cell_label(entry: dict) -> str:
+    """``L<level> <SPLIT>`` of a cell, a comparison or a seed row of the report."""
+    return f"L{entry['level']} {entry['split'].upper()}"
+
+
 def wilson_interval(pc_success: float, episodes: int) -> tuple[float, float]:
     """95 % Wilson score interval of a success rate (percent) measured over ``episodes`` episodes."""
     p, n, z = pc_success / 100, episodes, WILSON_Z

@@ -10,11 +10,13 @@ comes from the report dict, which comes from the files the study's tools wrote.
 
 from lerobot_vgdp.study.comparisons import VERDICTS
 from lerobot_vgdp.study.markdown import (
+    cell_label,
     dispersion,
     markdown_table,
     number,
     one_decimal,
     success_with_interval,
+    titled_table,
 )
 from lerobot_vgdp.study.paper_numbers import PAPER_COLUMNS, PAPER_TABLE_V, PAPER_TASK
 from lerobot_vgdp.study.paper_tables import (
@@ -25,19 +27,12 @@ from lerobot_vgdp.study.paper_tables import (
 )
 
 
-def _cells_by_key(report: dict) -> dict[tuple, dict]:
-    return {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
-
-
-def _paper_rows(report: dict) -> dict[str, str]:
-    return {run["policy"]: run["paper_row"] for run in report.get("runs", []) if run.get("paper_row")}
-
-
 def table_v(report: dict, task: str) -> list[str]:
     """Success (%) with 95 % intervals per policy × level × split of one task, and the mean IID−OOD gap; a policy
     with no cell of this task (a variant the study runs on another task only) has no row."""
     columns = [(level, split) for level in report["levels"] for split in report["splits"]]
-    cells, rows_of = _cells_by_key(report), _paper_rows(report)
+    cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
+    rows_of = {run["policy"]: run["paper_row"] for run in report.get("runs", []) if run.get("paper_row")}
     measured = {policy for policy, cell_task, *_ in cells if cell_task == task}
     rows = []
     for policy, entry in report["policies"].items():
@@ -51,16 +46,11 @@ def table_v(report: dict, task: str) -> list[str]:
             one_decimal(sum(gaps) / len(gaps)) if gaps and len(gaps) == len(gap) else "—",
         ])
     header = ["policy", "paper row", *(f"L{level} {split.upper()}" for level, split in columns), "IID−OOD gap (pp)"]
-    lines = [f"#### {task}: success % (95 % interval), {_episodes_text(report, task)}", "",
-             *markdown_table(header, rows)]
+    episodes = "/".join(map(str, sorted({c["n_episodes"] for c in report["cells"] if c["task"] == task})))
+    lines = [f"#### {task}: success % (95 % interval), {episodes} episodes per cell", "", *markdown_table(header, rows)]
     if task == PAPER_TASK:
         lines += _paper_table_v(report, set(rows_of.values()))
     return lines
-
-
-def _episodes_text(report: dict, task: str) -> str:
-    counts = sorted({c["n_episodes"] for c in report["cells"] if c["task"] == task})
-    return f"{'/'.join(map(str, counts))} episodes per cell"
 
 
 def _paper_table_v(report: dict, rows: set[str]) -> list[str]:
@@ -112,18 +102,13 @@ def run_label(run: dict) -> str:
 def seed_table(report: dict) -> list[str]:
     """Each seed's success of the cells trained with several seeds, their mean and spread."""
     rows = report.get("seeds") or []
-    if not rows:
-        return []
     seeds = sorted({seed for row in rows for seed in row["per_seed"]}, key=int)
-    body = [[row["policy"], row["task"], f"L{row['level']} {row['split'].upper()}",
-             *(one_decimal(row["per_seed"].get(seed)) for seed in seeds), one_decimal(row["mean"]),
-             one_decimal(row["std"]),
-             f"{row['max'] - row['min']:.0f}"] for row in rows]
+    body = [[row["policy"], row["task"], cell_label(row), *(one_decimal(row["per_seed"].get(seed)) for seed in seeds),
+             one_decimal(row["mean"]), one_decimal(row["std"]), f"{row['max'] - row['min']:.0f}"] for row in rows]
     header = ["policy", "task", "cell", *(f"seed {seed}" for seed in seeds), "mean", "std (pp)", "max − min (pp)"]
-    return ["### Training seeds", "",
-            "Success (%) of each training seed, same demonstrations and episodes; the tables above pool the seeds' "
-            "episodes (their mean). `std` is the population standard deviation across seeds.", "",
-            *markdown_table(header, body)]
+    return titled_table("Training seeds", header, body,
+                        "Success (%) of each training seed, same demonstrations and episodes; the tables above pool "
+                        "the seeds' episodes (their mean). `std` is the population standard deviation across seeds.")
 
 
 def code_marks_lines(report: dict) -> list[str]:
@@ -160,31 +145,29 @@ def baseline_lines(report: dict) -> list[str]:
 
 def comparisons_table(report: dict) -> list[str]:
     """Every pair of policies of a task × level × split, by the test that fits how they were run."""
-    tests = report.get("comparisons") or []
-    if not tests:
-        return []
-    body = [[test["task"], f"L{test['level']} {test['split'].upper()}",
-             f"{test['policies'][0]} {test['success'][0]:.0f} vs {test['policies'][1]} {test['success'][1]:.0f}",
-             f"{test['seeds'][0]} / {test['seeds'][1]}", number(test.get("p_scene"), 3),
+    body = [[test["task"], cell_label(test), *_sides(test), number(test.get("p_scene"), 3),
              number(test.get("p_seeds"), 3), number(test.get("p_fisher"), 3), VERDICTS[test["verdict"]]]
-            for test in tests]
+            for test in report.get("comparisons") or []]
     header = ["task", "cell", "success (%)", "seeds", "p by scene", "p by seed (Welch)", "p Fisher", "verdict"]
-    return ["### Pairwise comparisons", "",
-            "Every checkpoint is evaluated on the same scenes, so two cells are compared scene by scene (exact "
-            "sign-flip test of the per-scene differences, each side averaged over its seeds), and where both sides "
-            "have two seeds or more also by Welch's t test on the seeds' rates; Fisher's exact test on pooled counts "
-            "only where the scenes differ. The verdict follows the largest p of those; with one training seed on a "
-            "side it speaks for these checkpoints only (src/lerobot_vgdp/study/comparisons.py).",
-            "", *markdown_table(header, body)]
+    return titled_table("Pairwise comparisons", header, body,
+                        "Every checkpoint is evaluated on the same scenes, so two cells are compared scene by scene "
+                        "(exact sign-flip test of the per-scene differences, each side averaged over its seeds), and "
+                        "where both sides have two seeds or more also by Welch's t test on the seeds' rates; Fisher's "
+                        "exact test on pooled counts only where the scenes differ. The verdict follows the largest p "
+                        "of those; with one training seed on a side it speaks for these checkpoints only "
+                        "(src/lerobot_vgdp/study/comparisons.py).")
+
+
+def _sides(test: dict) -> list[str]:
+    """A comparison's two policies with their success, and how many seeds each side has."""
+    return [f"{test['policies'][0]} {test['success'][0]:.0f} vs {test['policies'][1]} {test['success'][1]:.0f}",
+            f"{test['seeds'][0]} / {test['seeds'][1]}"]
 
 
 def reliance_table(report: dict) -> list[str]:
     """RMS change of the normalized action chunk when a branch is removed, next to the noise-draw change."""
-    runs = [run for run in report.get("runs", []) if "reliance" in run]
-    if not runs:
-        return []
     rows = []
-    for run in runs:
+    for run in [run for run in report.get("runs", []) if "reliance" in run]:
         reliance = run["reliance"]
         start = reliance.get("at_episode_start") or {}
         rows.append([run_label(run), run["task"], f"L{run['level']}",
@@ -195,20 +178,20 @@ def reliance_table(report: dict) -> list[str]:
     header = ["policy", "task", "level", "RGB", "geometry", "all camera", "state", "noise draw",
               "all camera (start)", "demonstrated (start)", "state (start)", "noise draw (start)",
               "opening probe R²", "RGB/geometry/state removed by"]
-    return ["### Modality reliance", "",
-            "RMS change of the executed action chunk (normalized actions, [-1, 1]) on held-out episodes when a "
-            "branch is removed, from the same diffusion noise: RGB, geometry and state one at a time (by the absent "
-            "token where modality dropout trained it, else by the branch's mean feature), `all camera` every camera "
-            "branch at once by its mean feature (comparable across variants); `noise draw` is the change from "
-            "another noise draw with every branch present. A branch far below the noise draw barely steers the "
-            "policy. `(start)`: the same on the first frame of each held-out episode, where the robot state is the "
-            "same in every episode and only the camera tells the scenes apart; `demonstrated (start)` is how far the "
-            "demonstrated opening chunks lie from their mean there, the spread the camera has to explain: a policy "
-            "whose `all camera (start)` is far below it plays much the same opening in every scene. `opening probe "
-            "R²`: how well the camera feature the diffusion head receives predicts the demonstrated opening at those "
-            "first frames (and the training episodes'), linearly, leave one episode out: high R² with a low "
-            "`all camera (start)` means the encoder sees the scene and the head does not act on it.", "",
-            *markdown_table(header, rows)]
+    return titled_table(
+        "Modality reliance", header, rows,
+        "RMS change of the executed action chunk (normalized actions, [-1, 1]) on held-out episodes when a "
+        "branch is removed, from the same diffusion noise: RGB, geometry and state one at a time (by the absent "
+        "token where modality dropout trained it, else by the branch's mean feature), `all camera` every camera "
+        "branch at once by its mean feature (comparable across variants); `noise draw` is the change from "
+        "another noise draw with every branch present. A branch far below the noise draw barely steers the "
+        "policy. `(start)`: the same on the first frame of each held-out episode, where the robot state is the "
+        "same in every episode and only the camera tells the scenes apart; `demonstrated (start)` is how far the "
+        "demonstrated opening chunks lie from their mean there, the spread the camera has to explain: a policy "
+        "whose `all camera (start)` is far below it plays much the same opening in every scene. `opening probe "
+        "R²`: how well the camera feature the diffusion head receives predicts the demonstrated opening at those "
+        "first frames (and the training episodes'), linearly, leave one episode out: high R² with a low "
+        "`all camera (start)` means the encoder sees the scene and the head does not act on it.")
 
 
 def condition_scale_table(report: dict) -> list[str]:
@@ -222,17 +205,15 @@ def condition_scale_table(report: dict) -> list[str]:
         rows.append([run_label(run), run["task"], f"L{run['level']}",
                      *(number(scale[part][key]) for part in ("state", "camera") for key in ("magnitude", "variation")),
                      number((start.get("camera") or {}).get("variation")), str(scale["camera"]["width"])])
-    if not rows:
-        return []
     header = ["policy", "task", "level", "state magnitude", "state variation", "camera magnitude", "camera variation",
               "camera variation (start)", "camera width"]
-    return ["### Condition scale", "",
-            "The size of the vector the diffusion head is conditioned on, split into its state part and its camera "
-            "part (the fused feature), on the same held-out frames: `magnitude` is the RMS over frames of the part's "
-            "norm, `variation` the same of its deviation from the mean over frames, the part that tells frames "
-            "apart and the only part the head can act on; `(start)` on the first frames, where the state part does "
-            "not vary. A camera variation small next to the state's would let the state outweigh the camera.", "",
-            *markdown_table(header, rows)]
+    return titled_table(
+        "Condition scale", header, rows,
+        "The size of the vector the diffusion head is conditioned on, split into its state part and its camera "
+        "part (the fused feature), on the same held-out frames: `magnitude` is the RMS over frames of the part's "
+        "norm, `variation` the same of its deviation from the mean over frames, the part that tells frames "
+        "apart and the only part the head can act on; `(start)` on the first frames, where the state part does "
+        "not vary. A camera variation small next to the state's would let the state outweigh the camera.")
 
 
 def reliance_over_training_table(report: dict) -> list[str]:
@@ -245,16 +226,15 @@ def reliance_over_training_table(report: dict) -> list[str]:
                          *(number(start.get(key)) for key in ("vision", "noise", "demonstrated")),
                          *(number(point.get(key)) for key in ("vision", "state", "noise")),
                          number(point.get("opening_probe_r2"), 2)])
-    if not rows:
-        return []
     header = ["policy", "task", "level", "step", "all camera (start)", "noise draw (start)", "demonstrated (start)",
               "all camera", "state", "noise draw", "opening probe R²"]
-    return ["### Modality reliance over training", "",
-            "The same measurements on the checkpoints each training saved on its way (the last row of a run is its "
-            "final checkpoint). The scripted expert is deterministic, so a fully fitted policy's `noise draw` tends "
-            "to 0, while a policy that ignores the scene and samples any demonstrated opening has a `noise draw "
-            "(start)` near √2 × `demonstrated (start)`; a camera that steers the opening brings `all camera "
-            "(start)` up to `demonstrated (start)`.", "", *markdown_table(header, rows)]
+    return titled_table(
+        "Modality reliance over training", header, rows,
+        "The same measurements on the checkpoints each training saved on its way (the last row of a run is its "
+        "final checkpoint). The scripted expert is deterministic, so a fully fitted policy's `noise draw` tends "
+        "to 0, while a policy that ignores the scene and samples any demonstrated opening has a `noise draw "
+        "(start)` near √2 × `demonstrated (start)`; a camera that steers the opening brings `all camera "
+        "(start)` up to `demonstrated (start)`.")
 
 
 def curve_tables(report: dict) -> list[str]:
@@ -263,32 +243,27 @@ def curve_tables(report: dict) -> list[str]:
     if not curves:
         return []
     steps = sorted({point["step"] for cell in curves["cells"] for point in cell["points"]})
-    body = [[cell["policy"], cell["task"], f"L{cell['level']} {cell['split'].upper()}",
+    body = [[cell["policy"], cell["task"], cell_label(cell),
              *(success_with_interval(found.get(step)) for step in steps)]
             for cell in curves["cells"] if (found := {point["step"]: point for point in cell["points"]})]
-    tests = [[test["task"], f"L{test['level']} {test['split'].upper()}", str(test["step"]),
-              f"{test['policies'][0]} {test['success'][0]:.0f} vs {test['policies'][1]} {test['success'][1]:.0f}",
-              f"{test['seeds'][0]} / {test['seeds'][1]}", number(test["p"], 3), VERDICTS[test["verdict"]]]
-             for test in curves["comparisons"]]
-    return ["### Learning curves", "",
-            "Success % (95 % interval) of one training's checkpoints, each evaluated on the same episodes as the "
-            "last. A checkpoint of a long run is not a run of that many steps: its learning rate still follows the "
-            "cosine schedule of the whole run, so the first column does not repeat a 1500-step study's cells.", "",
-            *markdown_table(["policy", "task", "cell", *(f"step {step}" for step in steps)], body),
+    tests = [[test["task"], cell_label(test), str(test["step"]), *_sides(test), number(test["p"], 3),
+              VERDICTS[test["verdict"]]] for test in curves["comparisons"]]
+    return [*titled_table("Learning curves", ["policy", "task", "cell", *(f"step {step}" for step in steps)], body,
+                          "Success % (95 % interval) of one training's checkpoints, each evaluated on the same "
+                          "episodes as the last. A checkpoint of a long run is not a run of that many steps: its "
+                          "learning rate still follows the cosine schedule of the whole run, so the first column does "
+                          "not repeat a 1500-step study's cells."),
             *(["Each pair of policies at each step (the tests of the pairwise comparisons):", "",
                *markdown_table(["task", "cell", "step", "success (%)", "seeds", "p", "verdict"], tests)]
               if tests else [])]
 
 
 def training_table(report: dict) -> list[str]:
-    runs = [run for run in report.get("runs", []) if run.get("steps")]
-    if not runs:
-        return []
     rows = [[run_label(run), run["task"], f"L{run['level']}", str(run["steps"]), number(run.get("epochs"), 0),
              f"{run['wall_s'] / 3600:.2f}" if run.get("wall_s") else "—", number(run.get("s_per_step"), 2),
-             number(run.get("final_loss"))] for run in runs]
+             number(run.get("final_loss"))] for run in report.get("runs", []) if run.get("steps")]
     header = ["policy", "task", "level", "steps", "epochs", "wall (h)", "s/step", "final loss (last 10 %)"]
-    return ["### Training", "", *markdown_table(header, rows)]
+    return titled_table("Training", header, rows)
 
 
 def report_markdown(report: dict) -> str:
