@@ -56,10 +56,9 @@ def _percent(fraction: float | None) -> str:
 
 def _paper_line(label: str, values: dict[str, list[str]], policies: list[str], splits: list[str]) -> list[str]:
     """An italic row of a paper's numbers, ``label`` first (``values``: policy → one string per split)."""
-    rows_of = values.get
     cells = []
     for policy in policies:
-        entry = rows_of(policy) or []
+        entry = values.get(policy) or []
         cells += [f"*{entry[i]}*" if i < len(entry) and entry[i] else "" for i in range(len(splits))]
     return [f"*{label}*", *cells]
 
@@ -100,8 +99,15 @@ def cross_task_table(report: dict) -> list[str]:
     return ["#### Per task (the paper's Table II): success % (95 % interval)", "", *markdown_table(header, rows)]
 
 
-def _mean(values: list[float]) -> str:
-    return f"{sum(values) / len(values):.0f}" if values else "—"
+def _shared_means(cells: dict, policies: list[str], splits: list[str], tasks: list[str],
+                  level: int) -> tuple[list[str], list[str]]:
+    """Those of ``tasks`` that every policy has noise-free at ``level`` on every split, and each policy × split's mean
+    success over them (so that the means compare like with like)."""
+    shared = [task for task in tasks
+              if all((policy, "none", task, level, split) in cells for policy in policies for split in splits)]
+    means = [[cells[(policy, "none", task, level, split)]["pc_success"] for task in shared]
+             for policy in policies for split in splits]
+    return shared, [f"{sum(values) / len(values):.0f}" if values else "—" for values in means]
 
 
 def cross_level_table(report: dict) -> list[str]:
@@ -113,10 +119,7 @@ def cross_level_table(report: dict) -> list[str]:
     paper_row_of = _paper_row_of(report)
     rows = []
     for level in report["levels"]:
-        tasks = [task for task in report["tasks"]
-                 if all((policy, "none", task, level, split) in cells for policy in policies for split in splits)]
-        means = [_mean([cells[(policy, "none", task, level, split)]["pc_success"] for task in tasks])
-                 for policy in policies for split in splits]
+        tasks, means = _shared_means(cells, policies, splits, report["tasks"], level)
         rows.append([f"**L{level}** ({', '.join(tasks) or 'no task measured for every policy'})", *means])
         if level in PAPER_TABLE_III:
             values = {policy: [_percent(PAPER_TABLE_III[level][row])] for policy in policies
@@ -141,13 +144,10 @@ def metaworld_groups_table(report: dict) -> list[str]:
     policies, splits, cells = _base_policies(report), report["splits"], _cells(report)
     paper_row_of, rows = _paper_row_of(report), []
     for group, candidates in groups.items():
-        tasks = [task for task in candidates
-                 if all((policy, "none", task, 0, split) in cells for policy in policies for split in splits)]
+        tasks, means = _shared_means(cells, policies, splits, candidates, 0)
         if not tasks:
             continue
-        rows.append([f"**{group}** ({', '.join(tasks)})",
-                     *(_mean([cells[(policy, "none", task, 0, split)]["pc_success"] for task in tasks])
-                       for policy in policies for split in splits)])
+        rows.append([f"**{group}** ({', '.join(tasks)})", *means])
         for label, names in ((f"the same {len(tasks)} task(s)", [t.removesuffix("-v3") for t in tasks]),
                              (f"all {len(DP3_METAWORLD[group])} tasks (Table I)", list(DP3_METAWORLD[group]))):
             means = {row: sum(DP3_METAWORLD[group][name][index] for name in names) / len(names)

@@ -67,12 +67,9 @@ def _against_vgdp(report: dict) -> list[tuple[str, str, str, int, str, dict]]:
     return sorted(pairs, key=lambda pair: pair[:5])
 
 
-def _p_text(p: float) -> str:
-    return "< 0.001" if p < 0.001 else f"= {p:.3f}"
-
-
 def _comparison_text(test: dict) -> str:
-    return f"{comparison_method(test)}: p {_p_text(test['p'])}, {VERDICTS[test['verdict']]}"
+    p = "< 0.001" if test["p"] < 0.001 else f"= {test['p']:.3f}"
+    return f"{comparison_method(test)}: p {p}, {VERDICTS[test['verdict']]}"
 
 
 def where_vgdp_does_not_win(report: dict, study_complete: bool = True) -> list[str]:
@@ -143,8 +140,7 @@ def _eval_command(report_dir: Path, report: dict) -> list[str]:
     """The ``lerobot-eval`` line of one cell, with the machine's checkpoint path replaced by a placeholder."""
     for cell in report["cells"]:
         policy, noise = policy_and_noise(cell["policy"])
-        path = cell_dir(report_dir / RUNS_DIR, policy, cell["task"], cell["level"], cell["split"], noise)
-        path = path / EVAL_INFO
+        path = cell_dir(report_dir / RUNS_DIR, policy, cell["task"], cell["level"], cell["split"], noise) / EVAL_INFO
         if not path.is_file():
             continue
         command = json.loads(path.read_text()).get("vgdp_study", {}).get("command")
