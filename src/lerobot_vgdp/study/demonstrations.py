@@ -4,6 +4,7 @@ episodes, recorded once by ``vgdp-generate-demos`` into the work dir and shared 
 import logging
 from pathlib import Path
 
+from lerobot_vgdp.study.commands import flag_unless_none
 from lerobot_vgdp.study.layout import DEPTH_NOISE_DIR
 from lerobot_vgdp.study.preset import FRANKA_ENV, StudyPreset
 from lerobot_vgdp.study.processes import cli_command, run_logged
@@ -14,11 +15,6 @@ logger = logging.getLogger(__name__)
 def repo_id(task: str, level: int, kind: str, depth_noise: str = "none") -> str:
     noise = "" if depth_noise == "none" else f"_{depth_noise}"
     return f"local/vgdp_study_{task}_l{level}_{kind}{noise}"
-
-
-def noise_args(option: str, depth_noise: str) -> list[str]:
-    """The noise option of a command; none for "none", so noise-free commands stay as they always were."""
-    return [] if depth_noise == "none" else [f"{option}={depth_noise}"]
 
 
 class Demonstrations:
@@ -49,7 +45,7 @@ class Demonstrations:
             *cli_command("vgdp-generate-demos"), f"--task={task}", *scene,
             f"--episodes={episodes}", f"--root={root}", f"--image-size={self.preset.demos.image_size}",
             f"--seed={seed}", f"--repo-id={repo_id(task, level, kind, depth_noise)}",
-            *noise_args("--depth-noise", depth_noise),
+            *flag_unless_none("--depth-noise", depth_noise),
         ]
         what = f"{task} L{level} {kind}" + ("" if depth_noise == "none" else f" depth_noise={depth_noise}")
         logger.info(f"vgdp-generate-demos {what} ({episodes} episodes)")

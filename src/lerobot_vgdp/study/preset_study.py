@@ -37,8 +37,8 @@ from typing import Any
 
 from lerobot_vgdp.geometry.atomic_io import write_json_atomically
 from lerobot_vgdp.lerobot_compat import no_experiment_tracker
-from lerobot_vgdp.study.commands import lerobot_eval_command
-from lerobot_vgdp.study.demonstrations import Demonstrations, noise_args, repo_id
+from lerobot_vgdp.study.commands import flag_unless_none, lerobot_eval_command
+from lerobot_vgdp.study.demonstrations import Demonstrations, repo_id
 from lerobot_vgdp.study.layout import (
     EVAL_INFO,
     RELIANCE_BY_STEP_DIR,
@@ -213,7 +213,7 @@ class PresetStudy:
     def train_command(self, run: Run, dataset: Path) -> list[str]:
         p, policy = self.preset, self.preset.policies[run.policy]
         env = ([f"--env.task={run.task}", f"--env.level={run.level}", f"--env.image_size={p.demos.image_size}",
-                *noise_args("--env.depth_noise", run.depth_noise)] if p.env == FRANKA_ENV else [])
+                *flag_unless_none("--env.depth_noise", run.depth_noise)] if p.env == FRANKA_ENV else [])
         return [
             *cli_command("lerobot-train"), f"--config_path={self.training_config(run)}",
             f"--dataset.repo_id={repo_id(run.task, run.level, 'train', run.depth_noise)}",
@@ -339,9 +339,13 @@ class PresetStudy:
             self.evaluate(run, split, run_id, step, checkpoints[step])
 
     # ------------------------------------------------------------------ modality reliance
-    def _reliance_command(self, run: Run, checkpoint: Path, output: Path, heldout: Path, train_dataset: Path,
-                          run_id: str) -> list[str]:
-        return [
+    def _reliance(self, run: Run, checkpoint: Path, output: Path, heldout: Path, train_dataset: Path, run_id: str,
+                  step: int | None = None) -> None:
+        """``vgdp-reliance`` of the run's final ``checkpoint`` (or of the one saved at ``step``) on the held-out
+        episodes, the opening probe also on the training episodes' first frames; writes ``output``."""
+        at_step = "" if step is None else f" at step {step}"
+        logger.info(f"vgdp-reliance {run}{at_step}")
+        command = [
             *cli_command("vgdp-reliance"), f"--checkpoint={checkpoint / 'pretrained_model'}",
             f"--dataset-root={heldout}",
             f"--repo-id={repo_id(run.task, run.level, 'heldout', run.depth_noise)}",
@@ -349,14 +353,13 @@ class PresetStudy:
             f"--probe-dataset-root={train_dataset}",
             f"--probe-repo-id={repo_id(run.task, run.level, 'train', run.depth_noise)}",
         ]
+        run_logged(command, self.run_work_dir(run) / "reliance.log", f"vgdp-reliance of {run}{at_step}", self.threads,
+                   append=step is not None)
 
     def diagnose_reliance(self, run: Run, heldout: Path, train_dataset: Path, run_id: str) -> None:
-        """``vgdp-reliance`` of the run's checkpoint on the held-out episodes (the opening probe also on the
-        training episodes' first frames); publishes ``reliance.json``."""
-        output = self.result_dir(run) / RELIANCE_RESULT
-        command = self._reliance_command(run, self.checkpoint(run), output, heldout, train_dataset, run_id)
-        logger.info(f"vgdp-reliance {run}")
-        run_logged(command, self.run_work_dir(run) / "reliance.log", f"vgdp-reliance of {run}", self.threads)
+        """The reliance of the run's final checkpoint; publishes ``reliance.json``."""
+        self._reliance(run, self.checkpoint(run), self.result_dir(run) / RELIANCE_RESULT, heldout, train_dataset,
+                       run_id)
 
     def _intermediate_checkpoints(self, run: Run) -> dict[int, Path]:
         """The checkpoints a finished training saved on its way, by step (the final one excluded)."""
@@ -373,10 +376,6 @@ class PresetStudy:
         run_id = self._run_record(run)["run_id"]
         for step, checkpoint in self._intermediate_checkpoints(run).items():
             output = self.result_dir(run) / RELIANCE_BY_STEP_DIR / f"{step}.json"
-            if output.is_file():
-                continue
-            logger.info(f"vgdp-reliance {run} at step {step}")
-            run_logged(self._reliance_command(run, checkpoint, output, heldout, train_dataset, run_id),
-                       self.run_work_dir(run) / "reliance.log", f"vgdp-reliance of {run} at step {step}",
-                       self.threads, append=True)
+            if not output.is_file():
+                self._reliance(run, checkpoint, output, heldout, train_dataset, run_id, step)
         self._prune_checkpoints(run)
