@@ -33,11 +33,6 @@ POLICY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 logger = logging.getLogger(__name__)
 
 
-def default_eval_command() -> list[str]:
-    """The ``lerobot-eval`` of this Python's environment, which also works when the venv is not activated."""
-    return cli_command("lerobot-eval")
-
-
 @dataclass(frozen=True)
 class Cell:
     """One evaluation of the study.
@@ -90,7 +85,7 @@ class StudyConfig:
     device: str = "cpu"
     seed: int | None = None
     camera_fault: str = "none"
-    eval_command: list[str] = field(default_factory=default_eval_command)
+    eval_command: list[str] = field(default_factory=lambda: cli_command("lerobot-eval"))
 
     def __post_init__(self):
         if not self.policies:
@@ -145,12 +140,6 @@ class StudyCellError(StudyStepError):
 OPTIONAL_SETTINGS = {"seed": None, "camera_fault": "none"}
 
 
-def _optional_settings(config: StudyConfig) -> dict[str, Any]:
-    """Those of ``OPTIONAL_SETTINGS`` that ``config`` sets to something other than their default."""
-    return {name: getattr(config, name) for name, default in OPTIONAL_SETTINGS.items()
-            if getattr(config, name) != default}
-
-
 def eval_arguments(config: StudyConfig, cell: Cell, output_dir: Path) -> list[str]:
     """The ``lerobot-eval`` command line of one cell, evaluated into ``output_dir``."""
     return lerobot_eval_command(
@@ -167,7 +156,8 @@ def _cell_settings(config: StudyConfig, cell: Cell) -> dict[str, Any]:
         "episodes": config.episodes,
         "image_size": config.image_size,
         "episode_length": config.episode_length,
-        **_optional_settings(config),
+        **{name: getattr(config, name) for name, default in OPTIONAL_SETTINGS.items()
+           if getattr(config, name) != default},
     }
 
 
@@ -228,17 +218,15 @@ def _run_cell(config: StudyConfig, cell: Cell, final_dir: Path) -> None:
 def run_study(config: StudyConfig) -> list[Cell]:
     """Evaluates every cell of ``config`` that has no ``eval_info.json`` yet; returns the cells it evaluated."""
     with exclusive_use(config.output_dir):  # two studies would delete each other's partial cells
-        cells = config.cells()
-        done = []
-        for cell in cells:  # check every finished cell first: a settings mismatch fails before any long run
-            final_dir = cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split)
-            if (final_dir / EVAL_INFO).is_file():
-                _check_done_cell(final_dir, _cell_settings(config, cell))
-                done.append(cell)
-        todo = [cell for cell in cells if cell not in done]
-        logger.info(f"Study {config.output_dir}: {len(cells)} cells, {len(done)} already done, "
+        folders = {cell: cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split)
+                   for cell in config.cells()}
+        done = [cell for cell, folder in folders.items() if (folder / EVAL_INFO).is_file()]
+        for cell in done:  # check every finished cell first: a settings mismatch fails before any long run
+            _check_done_cell(folders[cell], _cell_settings(config, cell))
+        todo = [cell for cell in folders if cell not in done]
+        logger.info(f"Study {config.output_dir}: {len(folders)} cells, {len(done)} already done, "
                     f"{len(todo)} to evaluate.")
         for index, cell in enumerate(todo, start=1):
             logger.info(f"[{index}/{len(todo)}] lerobot-eval {cell}")
-            _run_cell(config, cell, cell_dir(config.runs_dir, cell.policy, cell.task, cell.level, cell.split))
+            _run_cell(config, cell, folders[cell])
         return todo
