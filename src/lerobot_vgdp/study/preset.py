@@ -44,6 +44,7 @@ Every key is checked when the preset is loaded; an unknown or missing key is an 
 
 import json
 from dataclasses import asdict, dataclass, field, fields, replace
+from itertools import product
 from pathlib import Path
 from typing import Any
 
@@ -234,17 +235,14 @@ class StudyPreset:
         runs: dict[tuple, Run] = {}
         for index, cell in enumerate(grids):
             steps = None if cell.steps in (None, self.train.steps) else cell.steps
-            for seed in cell.seeds or self.train.all_seeds:
-                for noise in cell.depth_noise or self.depth_noise:
-                    for task in cell.tasks or self.tasks:
-                        for level in cell.levels or self.levels:
-                            for policy in cell.policies or tuple(self.policies):
-                                run = Run(policy, task, level, noise, seed, steps)
-                                earlier = runs.setdefault((policy, task, level, noise, seed), run)
-                                if earlier.steps != steps:
-                                    raise PresetError(
-                                        f"Study {self.name}: cells[{index}] trains {run} for "
-                                        f"{self.steps_of(run)} steps, an earlier cell for {self.steps_of(earlier)}.")
+            axes = (cell.seeds or self.train.all_seeds, cell.depth_noise or self.depth_noise, cell.tasks or self.tasks,
+                    cell.levels or self.levels, cell.policies or tuple(self.policies))
+            for seed, noise, task, level, policy in product(*axes):  # the policy varies fastest
+                run = Run(policy, task, level, noise, seed, steps)
+                earlier = runs.setdefault((policy, task, level, noise, seed), run)
+                if earlier.steps != steps:
+                    raise PresetError(f"Study {self.name}: cells[{index}] trains {run} for {self.steps_of(run)} "
+                                      f"steps, an earlier cell for {self.steps_of(earlier)}.")
         return list(runs.values())
 
     def steps_of(self, run: Run) -> int:
@@ -410,9 +408,7 @@ def _section(raw: dict, key: str, cls: type, where: str) -> Any:
             continue
         value = section[spec.name]
         if spec.name == "args":
-            if not isinstance(value, list) or not all(isinstance(a, str) and a.startswith("--") for a in value):
-                raise PresetError(f"{where}: 'args' must be a list of '--key=value' strings, got {value!r}.")
-            value = tuple(value)
+            value = _arguments(value, where)
         elif spec.name in ("seeds", "checkpoints"):
             if (not isinstance(value, list) or not value or len(set(value)) != len(value)
                     or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)):
@@ -435,7 +431,11 @@ def _policy(name: str, spec: Any, base: Path, where: str) -> PolicySpec:
     config = (base / _typed(spec, "config", str, where)).resolve()
     if not config.is_file():
         raise PresetError(f"{where}: training config {config} does not exist.")
-    args = spec.get("args", [])
-    if not isinstance(args, list) or not all(isinstance(a, str) and a.startswith("--") for a in args):
-        raise PresetError(f"{where}: 'args' must be a list of '--key=value' strings, got {args!r}.")
-    return PolicySpec(config=config, args=tuple(args))
+    return PolicySpec(config=config, args=_arguments(spec.get("args", []), where))
+
+
+def _arguments(value: Any, where: str) -> tuple[str, ...]:
+    """Extra ``lerobot-train`` arguments (a preset's, or one variant's)."""
+    if not isinstance(value, list) or not all(isinstance(a, str) and a.startswith("--") for a in value):
+        raise PresetError(f"{where}: 'args' must be a list of '--key=value' strings, got {value!r}.")
+    return tuple(value)
