@@ -73,12 +73,10 @@ def project_commit() -> str:
     files outside ``results/``: one preset's regenerated report must not refuse the next preset's run)."""
     if not (REPOSITORY / ".git").exists() or shutil.which("git") is None:
         return _package_version()
-    head = subprocess.run(["git", "-C", str(REPOSITORY), "rev-parse", "HEAD"], capture_output=True, text=True)
+    head = _git("rev-parse", "HEAD")
     if head.returncode != 0:
         return _package_version()
-    dirty = subprocess.run(["git", "-C", str(REPOSITORY), "status", "--porcelain", "--untracked-files=no", "--",
-                            ".", f":(exclude){RESULTS_DIR}"],
-                           capture_output=True, text=True).stdout.strip()
+    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", f":(exclude){RESULTS_DIR}").stdout.strip()
     return head.stdout.strip() + ("+dirty" if dirty else "")
 
 
@@ -106,16 +104,17 @@ def code_marks(runs: list[dict]) -> dict[str, list[str]]:
         evals = [c for c in run.get("eval_commits", []) if c != "not recorded"]
         if "not recorded" in (*run.get("commits", []), *run.get("eval_commits", [])):
             reasons.append("a commit was not recorded")
+        known = set()  # the commits this repository holds
         for commit in sorted(set(train + evals)):
             sha = commit.removesuffix("+dirty")
             if commit.endswith("+dirty"):
                 reasons.append(f"{sha[:12]} with uncommitted changes")
-            if _git("cat-file", "-e", f"{sha}^{{commit}}").returncode != 0:
+            if _git("cat-file", "-e", f"{sha}^{{commit}}").returncode == 0:
+                known.add(sha)
+            else:
                 reasons.append(f"{sha[:12]} is not in the repository")
-        known = [c.removesuffix("+dirty") for c in set(train + evals)
-                 if _git("cat-file", "-e", f"{c.removesuffix('+dirty')}^{{commit}}").returncode == 0]
-        train_known = [c for c in known if c in {t.removesuffix("+dirty") for t in train}]
-        eval_known = [c for c in known if c in {e.removesuffix("+dirty") for e in evals}]
+        train_known, eval_known = ([c for c in sorted(known) if c in {t.removesuffix("+dirty") for t in commits}]
+                                   for commits in (train, evals))
         if any(_git("diff", "--quiet", a, b, "--", "src").returncode != 0 for a in train_known for b in eval_known):
             reasons.append("its training and evaluation ran on different src/")
         if reasons:
