@@ -116,12 +116,6 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> StudyC
         parser.error(str(error))
 
 
-def _study_record(output_dir: Path) -> dict | None:
-    """The preset a results folder was made by (its ``study.json``), if a preset made it."""
-    study = output_dir / STUDY_FILE
-    return json.loads(study.read_text()) if study.is_file() else None
-
-
 def _pending_cells(output_dir: Path, preset: StudyPreset | None) -> list[str]:
     """The preset's cells (run and split) without an ``eval_info.json`` in ``output_dir`` yet."""
     if preset is None:
@@ -131,9 +125,10 @@ def _pending_cells(output_dir: Path, preset: StudyPreset | None) -> list[str]:
 
 
 def _update_page(page: Path, report: dict, output_dir: Path, preset: StudyPreset | None) -> None:
-    """Rewrites the preset's marked results section of ``page``."""
-    study = _study_record(output_dir)
-    name = preset.name if preset else (study["name"] if study else output_dir.name)
+    """Rewrites the marked results section of ``page`` of the preset, or of the one whose ``study.json`` made
+    ``output_dir``."""
+    study = output_dir / STUDY_FILE
+    name = preset.name if preset else (json.loads(study.read_text())["name"] if study.is_file() else output_dir.name)
     blocks = marked_blocks(page.read_text(), name)
     if not blocks:
         raise ValueError(f"it holds no block of preset {name!r}; add the lines {begin_marker(name)!r} and "
