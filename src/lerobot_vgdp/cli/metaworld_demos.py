@@ -26,14 +26,13 @@ from lerobot_vgdp.cli.generate_demos import (
     record_successful_episodes,
     write_dataset,
 )
+from lerobot_vgdp.envs.metaworld import DEPTH_KEY, RGB_KEY
 from lerobot_vgdp.envs.metaworld_tasks import CAMERA, DP3_CAMERA_POSITION, FPS, canonical_task
 from lerobot_vgdp.geometry.camera import CameraIntrinsics, camera_feature_info
 
 if TYPE_CHECKING:  # Meta-World and MuJoCo load when demonstrations are made, not for --help
     from lerobot_vgdp.sim.metaworld_env import MetaworldRGBDEnv
 
-RGB_KEY = f"observation.images.{CAMERA}"
-DEPTH_KEY = f"{RGB_KEY}_depth"
 # Names of LeRobot 0.7's Meta-World state and action (its sim_settings): hand position + gripper opening, hand
 # displacement + gripper command.
 STATE_NAMES = ["eef.x", "eef.y", "eef.z", "gripper.opening"]

@@ -82,6 +82,34 @@ class EnvDepthToImageStep(ObservationProcessorStep):
         return features
 
 
+def rgbd_env_features(camera: str, image_size: int, action_dim: int) -> tuple[dict[str, PolicyFeature],
+                                                                             dict[str, str]]:
+    """``features`` and ``features_map`` of an env that sees one RGB-D camera: the action and ``agent_pos`` state
+    (``action_dim`` each), the camera's RGB and its metric depth (``observation.<camera>_depth``, moved to the
+    dataset's key by :class:`EnvDepthToImageStep`)."""
+    size = image_size
+    features = {
+        ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,)),
+        "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(action_dim,)),
+        f"pixels/{camera}": PolicyFeature(type=FeatureType.VISUAL, shape=(size, size, 3)),
+        f"{camera}_depth": PolicyFeature(type=FeatureType.VISUAL, shape=(size, size, 1)),
+    }
+    features_map = {
+        ACTION: ACTION,
+        "agent_pos": OBS_STATE,
+        f"pixels/{camera}": f"{OBS_IMAGES}.{camera}",
+        f"{camera}_depth": f"{OBS_IMAGES}.{camera}_depth",
+    }
+    return features, features_map
+
+
+def depth_env_processors(camera: str, depth_output_unit: str) -> tuple[PolicyProcessorPipeline,
+                                                                      PolicyProcessorPipeline]:
+    """``get_env_processors`` of an RGB-D env: its depth moved to the dataset's key and unit, actions as they are."""
+    preprocessor = PolicyProcessorPipeline(steps=[EnvDepthToImageStep(camera=camera, output_unit=depth_output_unit)])
+    return preprocessor, PolicyProcessorPipeline(steps=[])
+
+
 @EnvConfig.register_subclass("vgdp_franka")
 @dataclass
 class VgdpFrankaEnv(EnvConfig):
@@ -122,19 +150,7 @@ class VgdpFrankaEnv(EnvConfig):
     def __post_init__(self):
         check_env_arguments("--env.", task=self.task, level=self.level, split=self.split,
                             depth_noise=self.depth_noise, camera_fault=self.camera_fault)
-        size = self.image_size
-        self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(8,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(8,)),
-            f"pixels/{CAMERA}": PolicyFeature(type=FeatureType.VISUAL, shape=(size, size, 3)),
-            DEPTH_ENV_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=(size, size, 1)),
-        }
-        self.features_map = {
-            ACTION: ACTION,
-            "agent_pos": OBS_STATE,
-            f"pixels/{CAMERA}": f"{OBS_IMAGES}.{CAMERA}",
-            DEPTH_ENV_KEY: DEPTH_KEY,
-        }
+        self.features, self.features_map = rgbd_env_features(CAMERA, self.image_size, action_dim=8)
         if self.level == 2:  # the camera moves between episodes: its pose is a per-frame input
             self.features[EXTRINSICS_ENV_KEY] = PolicyFeature(type=FeatureType.STATE, shape=(16,))
             self.features_map[EXTRINSICS_ENV_KEY] = extrinsics_key(DEPTH_KEY)
@@ -162,7 +178,4 @@ class VgdpFrankaEnv(EnvConfig):
         }
 
     def get_env_processors(self):
-        preprocessor = PolicyProcessorPipeline(
-            steps=[EnvDepthToImageStep(camera=CAMERA, output_unit=self.depth_output_unit)]
-        )
-        return preprocessor, PolicyProcessorPipeline(steps=[])
+        return depth_env_processors(CAMERA, self.depth_output_unit)

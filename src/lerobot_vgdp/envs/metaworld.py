@@ -12,12 +12,11 @@ reported when the config is built, in one line naming the extra to install.
 from dataclasses import dataclass, field
 
 import gymnasium as gym
-from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.configs import PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.processor import PolicyProcessorPipeline
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+from lerobot.utils.constants import OBS_IMAGES
 
-from lerobot_vgdp.envs.configs import EnvDepthToImageStep
+from lerobot_vgdp.envs.configs import depth_env_processors, rgbd_env_features
 from lerobot_vgdp.envs.metaworld_tasks import (
     CAMERA,
     DP3_CAMERA_POSITION,
@@ -70,19 +69,7 @@ class VgdpMetaworldEnv(EnvConfig):
             raise ValueError(f"'--env.fps' of Meta-World is fixed by its simulation at {FPS}, got {self.fps}.")
         if not 1 <= self.episode_length <= MAX_EPISODE_STEPS:
             raise ValueError(f"'--env.episode_length' must be in [1, {MAX_EPISODE_STEPS}], got {self.episode_length}.")
-        size = self.image_size
-        self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(4,)),
-            f"pixels/{CAMERA}": PolicyFeature(type=FeatureType.VISUAL, shape=(size, size, 3)),
-            f"{CAMERA}_depth": PolicyFeature(type=FeatureType.VISUAL, shape=(size, size, 1)),
-        }
-        self.features_map = {
-            ACTION: ACTION,
-            "agent_pos": OBS_STATE,
-            f"pixels/{CAMERA}": RGB_KEY,
-            f"{CAMERA}_depth": DEPTH_KEY,
-        }
+        self.features, self.features_map = rgbd_env_features(CAMERA, self.image_size, action_dim=4)
 
     @property
     def package_name(self) -> str:
@@ -103,7 +90,4 @@ class VgdpMetaworldEnv(EnvConfig):
         }
 
     def get_env_processors(self):
-        preprocessor = PolicyProcessorPipeline(
-            steps=[EnvDepthToImageStep(camera=CAMERA, output_unit=self.depth_output_unit)]
-        )
-        return preprocessor, PolicyProcessorPipeline(steps=[])
+        return depth_env_processors(CAMERA, self.depth_output_unit)
