@@ -83,7 +83,7 @@ def committed_expert_success() -> dict[str, float]:
             (cells := [cell.strip() for cell in line.split("|")])[3].replace(".", "").isdigit()}
 
 
-def test_the_shipped_table_follows_dp3s_protocol_on_one_task_per_group_that_dp3_separates():
+def test_the_shipped_table_follows_dp3s_protocol_on_one_task_per_group_that_dp3_separates(tmp_path):
     table = load_preset("cpu_metaworld")
     budget = load_preset("cpu_metaworld_budget")
     assert table.env == "vgdp_metaworld" and "box-close-v3" in table.tasks
@@ -95,6 +95,9 @@ def test_the_shipped_table_follows_dp3s_protocol_on_one_task_per_group_that_dp3_
         _, published = dp3_metaworld(task)
         assert published["DP3 (PC-only)"] > published["DP (RGB-only)"], task
     assert (table.demos.episodes, table.eval.episodes, table.train.steps) == (10, 50, budget.train.steps)
+    assert table.eval.episode_length == 200  # DP3's MetaWorldEnv ends an episode after 200 steps
+    study = PresetStudy(table, tmp_path / "results", tmp_path / "work", threads=1)
+    assert "--env.episode_length=200" in study.eval_command(study.runs()[0], "iid", tmp_path / "eval")
     assert set(table.policies) == {"dp", "dp3", "vgdp"}
     for name, variant in table.policies.items():  # DP3's horizon for every policy alike
         assert variant.args == budget.policies["dp3_horizon4"].args, name
