@@ -94,6 +94,7 @@ def test_each_metaworld_task_has_dp3s_published_numbers_beneath_in_every_table()
     assert table["*DP3's paper: assembly (hard, Table XVIII)*"] == ["*15*", "*99*", ""]
     front = rows(front_table({"cpu_metaworld": report}))
     assert front["*DP3's paper: box-close (medium, Table XVIII)*"][1:3] == ["*30*", "*42*"]
+    assert "**Meta-World box-close-v3**" in front and not any(" L0" in row for row in front)  # it has no levels
     assert cross_level_table(report) == []  # Meta-World has no levels: the groups table instead
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from lerobot_vgdp.study.readme import begin_marker, end_marker, front_section
 
 ROOT = Path(__file__).resolve().parents[1]
-STUDIES = ("cpu", "cpu_robustness", "cpu_colour_l2", "cpu_curves")
+STUDIES = ("cpu", "cpu_robustness", "cpu_colour_l2", "cpu_curves", "cpu_metaworld")
 # Levels of significance the prose compares p with: thresholds, not measurements.
 THRESHOLDS = {"0.05", "0.001"}
 NUMBER = re.compile(r"(?<![\w.])\d+(?:\.\d+)?")

@@ -219,7 +219,8 @@ def front_table(reports: dict[str, dict]) -> list[str]:
         steps = "/".join(str(s) for s in sorted({run["steps"] for run in report.get("runs", []) if run.get("steps")}))
         marked = "†" if report.get("code_marks") else ""
         for task, level, noise in sorted({(c[2], c[3], c[1]) for c in cells}):
-            label = f"{task} L{level}" + ("" if noise == "none" else f", {noise} depth")
+            scene = f"{task} L{level}" if dp3_metaworld(task) is None else f"Meta-World {task}"  # one level only
+            label = scene + ("" if noise == "none" else f", {noise} depth")
             rows.append([f"**{label}**", f"`{name}`{marked}, {steps} steps",
                          *(_front_cell(cells, seeds, report["splits"], policy, noise, task, level)
                            for policy in FRONT_POLICIES)])
