@@ -156,6 +156,12 @@ def test_the_arm_stops_at_the_table(sim, connect, tmp_path):
         robot.get_observation()
         robot.send_action(_action(np.append(HOME_QPOS if step == 0 else lowered, GRIPPER_MAX_WIDTH)))
         time.sleep(0.03)
+    # The simulated controller tracks the last target in its own thread, which a loaded machine slows: wait for it
+    # to arrive (bounded) rather than for a fixed time.
+    deadline = time.monotonic() + 10.0
+    while _lowest_point(sim.joint_positions) >= 0.46 and time.monotonic() < deadline:
+        robot.get_observation()
+        time.sleep(0.05)
     robot.disconnect()
     records = read_command_log(log_path)
     # Every target the arm was sent stays above the limit, or, once the moving arm has overrun it (its braking
