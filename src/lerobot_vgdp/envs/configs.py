@@ -24,7 +24,6 @@ from lerobot_vgdp.geometry.depth import depth_to_millimetres
 
 # The namespace is a module that registers the id when imported: LeRobot 0.7's env workers import it by that name.
 GYM_ID = "lerobot_policy_vgdp/FrankaRGBD-v0"
-DEPTH_ENV_KEY = f"{CAMERA}_depth"
 EXTRINSICS_ENV_KEY = f"{CAMERA}_extrinsics"
 
 if GYM_ID not in gym.registry:
