@@ -118,3 +118,16 @@ def test_dp3s_groups_are_lerobots_metaworld_difficulty_groups():
 
     assert {task: difficulty(task) for tasks in DP3_METAWORLD.values() for task in tasks} == {
         task: group.replace(" ", "_") for group, tasks in DP3_METAWORLD.items() for task in tasks}
+
+
+def test_a_study_with_one_split_has_no_gap_column_and_the_front_table_says_why_its_cells_hold_one_number():
+    from lerobot_vgdp.study.report_markdown import table_v
+
+    report = {**metaworld_report(), "policies": {policy: {} for policy in PAPER_ROWS}}
+    lines = table_v(report, "assembly-v3")
+    assert [line for line in lines if line.startswith("| policy")] == ["| policy | paper row | L0 IID |"]
+    assert rows(lines)["vgdp"] == ["VGDP", "10 (4–21)"]
+    two_splits = report_of({("vgdp", "close_box", 2, "iid"): 80.0, ("vgdp", "close_box", 2, "ood"): 60.0})
+    footnote = front_table({"cpu_robustness": two_splits, "cpu_metaworld": report})[-2]
+    assert "one number where a study has one split: `cpu_metaworld` IID only" in footnote
+    assert "one split" not in front_table({"cpu_robustness": two_splits})[-2]

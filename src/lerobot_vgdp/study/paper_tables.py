@@ -231,5 +231,9 @@ def front_table(reports: dict[str, dict]) -> list[str]:
                 pairs = [paper[1 + i:1 + i + width] for i in range(0, len(paper) - 1, width)]
                 rows.append([paper[0], "", *(" / ".join(v for v in pair if v) for pair in pairs)])
     header = ["task", "study", *(f"{policy} IID / OOD" for policy in FRONT_POLICIES)]
+    one_split = [f"`{name}` {report['splits'][0].upper()} only" for name, report in reports.items()
+                 if len(report["splits"]) == 1]
+    splits_note = f" (one number where a study has one split: {', '.join(one_split)})" if one_split else ""
     return [*markdown_table(header, rows),
-            "Success %, seeds pooled; † marks a study with runs of uncertain code provenance (docs/results.md).", ""]
+            f"Success %{splits_note}, seeds pooled; † marks a study with runs of uncertain code provenance"
+            " (docs/results.md).", ""]

@@ -28,9 +28,11 @@ from lerobot_vgdp.study.paper_tables import (
 
 
 def table_v(report: dict, task: str) -> list[str]:
-    """Success (%) with 95 % intervals per policy × level × split of one task, and the mean IID−OOD gap; a policy
-    with no cell of this task (a variant the study runs on another task only) has no row."""
+    """Success (%) with 95 % intervals per policy × level × split of one task, and the mean IID−OOD gap where the
+    study has both splits; a policy with no cell of this task (a variant the study runs on another task only) has no
+    row."""
     columns = [(level, split) for level in report["levels"] for split in report["splits"]]
+    has_gap = len(report["splits"]) == 2
     cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
     rows_of = {run["policy"]: run["paper_row"] for run in report.get("runs", []) if run.get("paper_row")}
     measured = {policy for policy, cell_task, *_ in cells if cell_task == task}
@@ -43,9 +45,10 @@ def table_v(report: dict, task: str) -> list[str]:
         rows.append([
             policy, rows_of.get(policy, "—"),
             *(success_with_interval(cells.get((policy, task, level, split))) for level, split in columns),
-            one_decimal(sum(gaps) / len(gaps)) if gaps and len(gaps) == len(gap) else "—",
+            *([one_decimal(sum(gaps) / len(gaps)) if gaps and len(gaps) == len(gap) else "—"] if has_gap else []),
         ])
-    header = ["policy", "paper row", *(f"L{level} {split.upper()}" for level, split in columns), "IID−OOD gap (pp)"]
+    header = ["policy", "paper row", *(f"L{level} {split.upper()}" for level, split in columns),
+              *(["IID−OOD gap (pp)"] if has_gap else [])]
     episodes = "/".join(map(str, sorted({c["n_episodes"] for c in report["cells"] if c["task"] == task})))
     lines = [f"#### {task}: success % (95 % interval), {episodes} episodes per cell", "", *markdown_table(header, rows)]
     if task == PAPER_TASK:
