@@ -29,8 +29,8 @@ def _rounded(value: float) -> set[str]:
 
 def report_numbers() -> set[str]:
     """What the prose may quote, as it may round it: each cell's success and episodes, each seed's success and the
-    spread, each comparison's p, each learning-curve point, the change depth noise makes to a cell, and the protocol
-    (``study.json``)."""
+    spread, each comparison's p, each learning-curve point, the change depth noise makes to a cell, each run's passes
+    over its demonstrations, and the protocol (``study.json``)."""
     found: set[str] = set()
     for name, report in reports().items():
         cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
@@ -40,6 +40,7 @@ def report_numbers() -> set[str]:
             found |= {value for v in row["per_seed"].values() for value in _rounded(v)}
             found |= _rounded(row["mean"]) | _rounded(row["std"]) | _rounded(row["max"] - row["min"])
         found |= {value for test in report["comparisons"] for value in _rounded(test["p"])}
+        found |= {f"{run['epochs']:.0f}" for run in report["runs"] if run.get("epochs")}
         found |= {value for cell in (report.get("curves") or {}).get("cells", []) for point in cell["points"]
                   for value in _rounded(point["pc_success"])}
         for (policy, task, level, split), cell in cells.items():
