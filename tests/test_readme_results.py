@@ -70,7 +70,8 @@ def test_the_readme_table_is_the_front_page_of_the_committed_reports():
 
 
 def test_every_number_of_the_readme_results_prose_is_in_a_report():
-    known = report_numbers() | THRESHOLDS
+    # the generated table's numbers too: the published ones it quotes beneath our cells
+    known = report_numbers() | THRESHOLDS | set(NUMBER.findall(front_section(reports())))
     quoted = NUMBER.findall(prose(results_section()))
     assert len(quoted) > 20  # the paragraph quotes results
     assert [number for number in quoted if number not in known] == []
