@@ -3,6 +3,7 @@ lerobot-train → lerobot-eval → vgdp-reliance → report, killed mid-run and 
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -22,6 +23,7 @@ from lerobot_vgdp.study.training_log import (
     training_attempts,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
 SMOKE_RESULTS = ["train.json", "iid/eval_info.json", "ood/eval_info.json", "reliance.json"]
 
 
@@ -55,6 +57,21 @@ def test_shipped_presets_load_with_the_papers_grid():
         cpu.demos, cpu.train, cpu.eval, cpu.reliance)
     assert experiment.policies["vgdp_state_dropout"].config == cpu.policies["vgdp"].config
     assert experiment.policies["vgdp_state_dropout"].args == ("--policy.state_dropout_p=0.2",)
+
+
+def test_the_documented_preset_example_loads(tmp_path):
+    """docs/study.md's example of the format is a preset: a renamed or dropped key would fail here."""
+    example = re.search(r"\*\*The preset file\*\*.*?```json\n(.*?)```", (ROOT / "docs" / "study.md").read_text(), re.S)
+    study = json.loads(example.group(1))
+    (tmp_path / "study").mkdir()
+    for spec in study["policies"].values():  # its config paths are relative to the shipped presets' folder
+        shutil.copy(PRESET_DIR / spec["config"], tmp_path / Path(spec["config"]).name)
+    path = tmp_path / "study" / "example.json"
+    path.write_text(json.dumps(study))
+    preset = load_preset(path)
+    cpu = load_preset("cpu")
+    assert (preset.tasks, preset.levels, preset.splits) == (cpu.tasks, cpu.levels, cpu.splits)
+    assert (preset.demos, preset.eval, preset.reliance) == (cpu.demos, cpu.eval, cpu.reliance)
 
 
 @pytest.mark.parametrize(

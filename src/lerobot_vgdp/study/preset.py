@@ -1,45 +1,11 @@
 """Study presets: the paper's §IV protocol as one JSON file (``lerobot_vgdp/configs/study/<name>.json`` ships).
 
-A preset names the tasks, levels and splits, how many demonstrations each task × level gets, the policy variants
-(each a ``lerobot-train --config_path`` file, the shipped ones in ``lerobot_vgdp/configs/``, plus optional extra
-arguments), the training budget shared by every variant (steps, batch size, seed, extra ``lerobot-train``
-arguments), the evaluation (episodes per split, seed) and the modality-reliance diagnostic. Paths inside a preset are
-relative to the preset file.
-
-    {"name": "cpu", "tasks": ["close_box"], "levels": [0, 2], "splits": ["iid", "ood"],
-     "demos": {"episodes": 40, "image_size": 64, "seed": 0},
-     "train": {"steps": 1500, "batch_size": 32, "seed": 1000, "save_freq": 250, "log_freq": 25, "args": [...]},
-     "eval": {"episodes": 50, "seed": 1000000},
-     "reliance": {"episodes": 4, "frames": 48, "seed": 100000},
-     "policies": {"vgdp": {"config": "../vgdp_cpu.json"}, "dp": {"config": "../dp_rgb_cpu.json", "args": []}}}
-
-An optional ``"depth_noise": ["none", "realsense"]`` (names of ``--env.depth_noise``, default ``["none"]``) adds
-the depth-sensor error model as an axis: every task × level × policy is trained on demonstrations recorded with
-that noise and evaluated with it. ``"train": {"seeds": [1000, 1001, 1002]}`` adds the training seed as an axis
-(default: ``seed`` alone); a run of any seed but ``seed`` keeps its results one ``seed-<s>`` folder further down,
-so runs of ``seed`` (1000 unless set) keep the layout of studies from before seeds.
-
-An optional ``"cells"`` list makes the grid a union of sub-grids in the order given (the order runs are done in):
-each entry may narrow ``tasks``, ``levels``, ``policies`` (names of ``policies``), ``depth_noise`` and ``seeds``,
-and takes the preset's value for what it leaves out. Without it the grid is the whole product. An entry's
-``"steps"`` trains its runs for that many steps instead of ``train.steps`` (a task that does not learn in the
-shared budget gets more for every policy alike); a run that two entries give different step counts is an error.
-
-``"eval": {"checkpoints": [1500, 3000, 6000]}`` makes a learning curve of every run: its checkpoints at those steps
-(each a multiple of ``train.save_freq``) are kept and evaluated on the same episodes as its last one, and a step at
-or beyond a run's own steps is left out (its last checkpoint is evaluated anyway).
-
-``"env": "vgdp_metaworld"`` runs the study on Meta-World with depth instead of the simulated Franka
-(``"vgdp_franka"``, the default): its tasks as LeRobot names them (``box-close-v3``), one level (0) and one split
-(``iid``), no depth-noise model; the demonstrations are its scripted policies' (``vgdp-generate-demos
---env=metaworld``), and each policy's training config is used without its ``env`` section (the study never
-evaluates during training).
-
-An optional ``"baseline": {"preset": "<other>", "policies": [...]}`` reports those variants' cells of the other
-preset's results beside this preset's own, on the same protocol (``study/baseline.py``): controlled runs that
-change one thing from a policy already trained need not train it again.
-
-Every key is checked when the preset is loaded; an unknown or missing key is an error naming the key and the file.
+A preset names the tasks, levels and splits, the demonstrations of each task × level, the policy variants (each a
+``lerobot-train --config_path`` file plus optional extra arguments), the training budget every variant shares, the
+evaluation and the modality-reliance diagnostic; optional keys add depth noise, training seeds, sub-grids, learning
+curves, another env and a baseline. The format, key by key: docs/study.md ("The preset file"). Paths inside a preset
+are relative to the preset file. Every key is checked when the preset is loaded; an unknown or missing key is an error
+naming the key and the file.
 """
 
 import json
