@@ -2,10 +2,15 @@
 every number of its prose is a number of those reports — so no hand-written figure drifts from the data."""
 
 import json
+import os
 import re
 from pathlib import Path
 
-from lerobot_vgdp.study.readme import begin_marker, end_marker, front_section
+import pytest
+
+from lerobot_vgdp.cli.study import pending_cells
+from lerobot_vgdp.study.preset import load_preset
+from lerobot_vgdp.study.readme import begin_marker, end_marker, front_section, readme_section
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("cpu", "cpu_robustness", "cpu_colour_l2", "cpu_curves", "cpu_metaworld")
@@ -79,3 +84,26 @@ def test_every_number_of_the_readme_results_prose_is_in_a_report():
 
 def test_the_readme_stays_a_front_door():
     assert len((ROOT / "README.md").read_text().splitlines()) <= 150
+
+
+RESULTS_PAGE = ROOT / "docs" / "results.md"
+PAGE_STUDIES = [path.parent.name for path in sorted((ROOT / "results").glob("*/report.json"))
+                if begin_marker(path.parent.name) in RESULTS_PAGE.read_text()]
+
+
+@pytest.mark.parametrize("name", PAGE_STUDIES)
+def test_each_study_block_of_the_results_page_is_what_its_committed_report_makes(name):
+    """docs/results.md's generated blocks are ``--report-only --readme``'s output for today's reports: a block edited
+    by hand, a report regenerated without its page, or a page mangled around the markers fails here."""
+    text, output_dir = RESULTS_PAGE.read_text(), ROOT / "results" / name
+    begin, end = begin_marker(name), end_marker(name)
+    assert text.count(begin) == 1 and text.count(end) == 1
+    preset = load_preset(json.loads((output_dir / "study.json").read_text())["name"])
+    expected = readme_section(json.loads((output_dir / "report.json").read_text()), name,
+                              os.path.relpath(output_dir, RESULTS_PAGE.parent), output_dir,
+                              pending_cells(output_dir, preset), "docs/results.md")
+    assert text[text.index(begin):text.index(end) + len(end)] == expected
+
+
+def test_the_results_page_shows_every_study_the_front_page_does():
+    assert set(STUDIES) <= set(PAGE_STUDIES)

@@ -116,7 +116,7 @@ def _config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> StudyC
         parser.error(str(error))
 
 
-def _pending_cells(output_dir: Path, preset: StudyPreset | None) -> list[str]:
+def pending_cells(output_dir: Path, preset: StudyPreset | None) -> list[str]:
     """The preset's cells (run and split) without an ``eval_info.json`` in ``output_dir`` yet."""
     if preset is None:
         return []
@@ -134,7 +134,7 @@ def _update_page(page: Path, report: dict, output_dir: Path, preset: StudyPreset
         raise ValueError(f"it holds no block of preset {name!r}; add the lines {begin_marker(name)!r} and "
                          f"{end_marker(name)!r} where the results go.")
     shown_dir = os.path.relpath(output_dir.resolve(), page.resolve().parent)
-    section = readme_section(report, name, shown_dir, output_dir, _pending_cells(output_dir, preset), str(page))
+    section = readme_section(report, name, shown_dir, output_dir, pending_cells(output_dir, preset), str(page))
     update_readme(page, {"results": section}, name)
 
 
