@@ -60,6 +60,29 @@ def report_numbers() -> set[str]:
     return found
 
 
+def report_p_values() -> set[str]:
+    """Every p of every pairwise test (at the last checkpoint and at each learning-curve step), as it may be rounded."""
+    found: set[str] = set()
+    for report in reports().values():
+        tests = [*report["comparisons"], *(report.get("curves") or {}).get("comparisons", [])]
+        found |= {value for test in tests for key in ("p", "p_scene", "p_seeds") if test.get(key) is not None
+                  for value in _rounded(test[key])}
+    return found
+
+
+def report_successes() -> set[str]:
+    """Every success rate: each cell's (pooled and per seed), each seed's and each learning-curve point's."""
+    found: set[str] = set()
+    for report in reports().values():
+        found |= {value for cell in [*report["cells"], *report.get("cells_by_seed", [])]
+                  for value in _rounded(cell["pc_success"])}
+        found |= {value for row in report["seeds"] for v in [*row["per_seed"].values(), row["mean"]]
+                  for value in _rounded(v)}
+        found |= {value for cell in (report.get("curves") or {}).get("cells", []) for point in cell["points"]
+                  for value in _rounded(point["pc_success"])}
+    return found
+
+
 def prose(section: str) -> str:
     """The section without its generated block, code spans and link targets."""
     begin, end = begin_marker(", ".join(STUDIES), "summary"), end_marker(", ".join(STUDIES), "summary")
@@ -80,6 +103,18 @@ def test_every_number_of_the_readme_results_prose_is_in_a_report():
     quoted = NUMBER.findall(prose(results_section()))
     assert len(quoted) > 20  # the paragraph quotes results
     assert [number for number in quoted if number not in known] == []
+
+
+def test_a_number_the_prose_calls_a_p_or_a_success_rate_is_one():
+    """A quoted ``p`` must be a test's p and a number before ``%`` a success rate (ours or a published one in the
+    table), not any number of any report that happens to match."""
+    text = prose(results_section())
+    p_values = re.findall(r"\bp\s*[=<≤]\s*(\d+(?:\.\d+)?)", text)
+    rates = re.findall(r"(?<![\w.])(\d+(?:\.\d+)?)\s*%", text)
+    assert len(p_values) > 5 and len(rates) > 10
+    assert [p for p in p_values if p not in report_p_values() | THRESHOLDS] == []
+    published = set(NUMBER.findall(front_section(reports())))
+    assert [rate for rate in rates if rate not in report_successes() | published] == []
 
 
 def test_the_readme_stays_a_front_door():
