@@ -75,3 +75,22 @@ def test_the_success_plot_names_each_policy_once(noises):
     figure = success_figure(report)
     assert legend_entries(figure) == len(cells)
     plt.close(figure)
+
+
+def test_success_panels_of_one_column_each_keep_their_labels_off_their_neighbours():
+    """cpu_metaworld's shape: four tasks, one level × split each; a panel's ticks, label and title stay in its own
+    space."""
+    tasks = ["assembly-v3", "box-close-v3", "stick-push-v3", "handle-pull-side-v3"]
+    cells = [{"policy": policy, "task": task, "level": 0, "split": "iid", "pc_success": 50.0, "n_episodes": 50}
+             for policy in POLICIES[:3] for task in tasks if (policy, task) != ("dp", "assembly-v3")]
+    report = {"tasks": tasks, "levels": [0], "splits": ["iid"], "cells": cells,
+              "policies": {policy: {} for policy in POLICIES[:3]}}
+    figure = success_figure(report)
+    figure.canvas.draw()
+    renderer = figure.canvas.get_renderer()
+    for index, axis in enumerate(figure.axes):
+        for neighbour in figure.axes[index + 1:]:
+            assert not axis.get_tightbbox(renderer).overlaps(neighbour.get_window_extent())
+            assert not neighbour.get_tightbbox(renderer).overlaps(axis.get_window_extent())
+    assert legend_entries(figure) == 3
+    plt.close(figure)

@@ -71,7 +71,10 @@ def success_figure(report: dict) -> plt.Figure:
     tasks, columns = report["tasks"], [(lv, s) for lv in report["levels"] for s in report["splits"]]
     cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
     policies = list(report["policies"])
-    figure, axes = plt.subplots(1, len(tasks), figsize=(1.2 + 1.3 * len(columns) * len(tasks), 3.2), squeeze=False)
+    # a panel of one column still gets room for its title, and one y axis for all so no tick label meets a neighbour
+    panel_width = max(1.3 * len(columns), 2.2)
+    figure, axes = plt.subplots(1, len(tasks), figsize=(1.2 + panel_width * len(tasks), 3.2), squeeze=False,
+                                sharey=True)
     width = 0.8 / len(policies)
     for axis, task in zip(axes[0], tasks, strict=True):
         for index, policy in enumerate(policies):
@@ -88,8 +91,10 @@ def success_figure(report: dict) -> plt.Figure:
         axis.set_xticks(range(len(columns)), [f"L{level} {split.upper()}" for level, split in columns])
         axis.set_ylim(0, 100)
         axis.set_title(task)
-        axis.set_ylabel("success (%)")
-    figure.legend(*axes[0][0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+    axes[0][0].set_ylabel("success (%)")
+    handles = {label: handle for axis in axes[0]
+               for handle, label in zip(*axis.get_legend_handles_labels(), strict=True)}
+    figure.legend(handles.values(), handles.keys(), loc="lower center", bbox_to_anchor=(0.5, 1.0),
                   ncol=min(len(policies), 4), fontsize="small", frameon=False)
     return figure
 
