@@ -1,5 +1,7 @@
 """The README's Results: its table is what ``vgdp-study --front-page`` makes of the committed reports today, and
-every number of its prose is a number of those reports — so no hand-written figure drifts from the data."""
+every number of its prose is a number of those reports (a p a test's p, a rate before % a success rate); and every
+generated block of docs/results.md is what ``--report-only --readme`` makes of them — so no hand-written figure
+drifts from the data."""
 
 import json
 import os
