@@ -92,9 +92,7 @@ def success_figure(report: dict) -> plt.Figure:
         axis.set_ylim(0, 100)
         axis.set_title(task)
     axes[0][0].set_ylabel("success (%)")
-    handles = {label: handle for axis in axes[0]
-               for handle, label in zip(*axis.get_legend_handles_labels(), strict=True)}
-    figure.legend(handles.values(), handles.keys(), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+    figure.legend(*axes[0][0].get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 1.0),
                   ncol=min(len(policies), 4), fontsize="small", frameon=False)
     return figure
 
