@@ -34,22 +34,31 @@ def _rounded(value: float) -> set[str]:
     return {f"{value:.0f}", f"{value:.1f}", f"{value:.2f}", f"{value:.3f}"}
 
 
+def report_successes() -> set[str]:
+    """Every success rate: each cell's (pooled and per seed), each seed's and each learning-curve point's."""
+    found: set[str] = set()
+    for report in reports().values():
+        found |= {value for cell in [*report["cells"], *report.get("cells_by_seed", [])]
+                  for value in _rounded(cell["pc_success"])}
+        found |= {value for row in report["seeds"] for v in [*row["per_seed"].values(), row["mean"]]
+                  for value in _rounded(v)}
+        found |= {value for cell in (report.get("curves") or {}).get("cells", []) for point in cell["points"]
+                  for value in _rounded(point["pc_success"])}
+    return found
+
+
 def report_numbers() -> set[str]:
     """What the prose may quote, as it may round it: each cell's success and episodes, each seed's success and the
     spread, each comparison's p, each learning-curve point, the change depth noise makes to a cell, each run's passes
     over its demonstrations, and the protocol (``study.json``)."""
-    found: set[str] = set()
+    found = report_successes()
     for name, report in reports().items():
         cells = {(c["policy"], c["task"], c["level"], c["split"]): c for c in report["cells"]}
-        for cell in [*cells.values(), *report.get("cells_by_seed", [])]:
-            found |= _rounded(cell["pc_success"]) | {str(cell["n_episodes"])}
+        found |= {str(cell["n_episodes"]) for cell in [*cells.values(), *report.get("cells_by_seed", [])]}
         for row in report["seeds"]:
-            found |= {value for v in row["per_seed"].values() for value in _rounded(v)}
-            found |= _rounded(row["mean"]) | _rounded(row["std"]) | _rounded(row["max"] - row["min"])
+            found |= _rounded(row["std"]) | _rounded(row["max"] - row["min"])
         found |= {value for test in report["comparisons"] for value in _rounded(test["p"])}
         found |= {f"{run['epochs']:.0f}" for run in report["runs"] if run.get("epochs")}
-        found |= {value for cell in (report.get("curves") or {}).get("cells", []) for point in cell["points"]
-                  for value in _rounded(point["pc_success"])}
         for (policy, task, level, split), cell in cells.items():
             clean = cells.get((policy.partition("+")[0], task, level, split))
             if "+" in policy and clean:
@@ -69,19 +78,6 @@ def report_p_values() -> set[str]:
         tests = [*report["comparisons"], *(report.get("curves") or {}).get("comparisons", [])]
         found |= {value for test in tests for key in ("p", "p_scene", "p_seeds") if test.get(key) is not None
                   for value in _rounded(test[key])}
-    return found
-
-
-def report_successes() -> set[str]:
-    """Every success rate: each cell's (pooled and per seed), each seed's and each learning-curve point's."""
-    found: set[str] = set()
-    for report in reports().values():
-        found |= {value for cell in [*report["cells"], *report.get("cells_by_seed", [])]
-                  for value in _rounded(cell["pc_success"])}
-        found |= {value for row in report["seeds"] for v in [*row["per_seed"].values(), row["mean"]]
-                  for value in _rounded(v)}
-        found |= {value for cell in (report.get("curves") or {}).get("cells", []) for point in cell["points"]
-                  for value in _rounded(point["pc_success"])}
     return found
 
 
