@@ -1,7 +1,7 @@
 """The README's Results: its table is what ``vgdp-study --front-page`` makes of the committed reports today, and
-every number of its prose is a number of those reports (a p a test's p, a rate before % a success rate); and every
-generated block of docs/results.md is what ``--report-only --readme`` makes of them — so no hand-written figure
-drifts from the data."""
+every number of its prose is a number of those reports (a p a test's p, a rate before % a success rate); every
+generated block of docs/results.md is what ``--report-only --readme`` makes of them, and the page's own paragraphs
+quote only what those blocks show — so no hand-written figure drifts from the data."""
 
 import json
 import os
@@ -26,18 +26,18 @@ def results_section() -> str:
     return text[text.index("## Results\n"):text.index("## Where to go next")]
 
 
-def reports() -> dict[str, dict]:
-    return {name: json.loads((ROOT / "results" / name / "report.json").read_text()) for name in STUDIES}
+def reports(studies: tuple[str, ...] = STUDIES) -> dict[str, dict]:
+    return {name: json.loads((ROOT / "results" / name / "report.json").read_text()) for name in studies}
 
 
 def _rounded(value: float) -> set[str]:
     return {f"{value:.0f}", f"{value:.1f}", f"{value:.2f}", f"{value:.3f}"}
 
 
-def report_successes() -> set[str]:
+def report_successes(studies: tuple[str, ...] = STUDIES) -> set[str]:
     """Every success rate: each cell's (pooled and per seed), each seed's and each learning-curve point's."""
     found: set[str] = set()
-    for report in reports().values():
+    for report in reports(studies).values():
         found |= {value for cell in [*report["cells"], *report.get("cells_by_seed", [])]
                   for value in _rounded(cell["pc_success"])}
         found |= {value for row in report["seeds"] for v in [*row["per_seed"].values(), row["mean"]]
@@ -71,10 +71,10 @@ def report_numbers() -> set[str]:
     return found
 
 
-def report_p_values() -> set[str]:
+def report_p_values(studies: tuple[str, ...] = STUDIES) -> set[str]:
     """Every p of every pairwise test (at the last checkpoint and at each learning-curve step), as it may be rounded."""
     found: set[str] = set()
-    for report in reports().values():
+    for report in reports(studies).values():
         tests = [*report["comparisons"], *(report.get("curves") or {}).get("comparisons", [])]
         found |= {value for test in tests for key in ("p", "p_scene", "p_seeds") if test.get(key) is not None
                   for value in _rounded(test[key])}
@@ -120,8 +120,11 @@ def test_the_readme_stays_a_front_door():
 
 
 RESULTS_PAGE = ROOT / "docs" / "results.md"
-PAGE_STUDIES = [path.parent.name for path in sorted((ROOT / "results").glob("*/report.json"))
-                if begin_marker(path.parent.name) in RESULTS_PAGE.read_text()]
+PAGE_STUDIES = tuple(path.parent.name for path in sorted((ROOT / "results").glob("*/report.json"))
+                     if begin_marker(path.parent.name) in RESULTS_PAGE.read_text())
+GENERATED_BLOCK = re.compile(r"<!-- BEGIN vgdp-study .*?<!-- END vgdp-study [^>]*-->", re.S)
+# The success rate the page's prose measures runs against: cpu_colour_l2's rule (no policy passed 30 % IID at L2).
+RATE_THRESHOLDS = {"30"}
 
 
 @pytest.mark.parametrize("name", PAGE_STUDIES)
@@ -140,3 +143,49 @@ def test_each_study_block_of_the_results_page_is_what_its_committed_report_makes
 
 def test_the_results_page_shows_every_study_the_front_page_does():
     assert set(STUDIES) <= set(PAGE_STUDIES)
+
+
+def results_page_prose() -> tuple[str, str]:
+    """(docs/results.md's hand-written text without code spans and link targets, its generated blocks joined)."""
+    text = RESULTS_PAGE.read_text()
+    blocks = GENERATED_BLOCK.findall(text)
+    return re.sub(r"`[^`]*`|\]\([^)]*\)", " ", GENERATED_BLOCK.sub(" ", text)), "\n".join(blocks)
+
+
+def _numbers_of(value) -> set[str]:
+    """Every number in a JSON value, as it may be rounded."""
+    if isinstance(value, dict):
+        return {number for item in value.values() for number in _numbers_of(item)}
+    if isinstance(value, list):
+        return {number for item in value for number in _numbers_of(item)}
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return {str(value), *_rounded(value)}
+    return set()
+
+
+def test_every_number_of_the_results_page_prose_is_in_its_generated_blocks_or_a_protocol():
+    """The page's hand-written paragraphs quote what its generated blocks (each the output of a committed report,
+    checked above) show, or a study's protocol (``study.json`` and its runs' policy configs), as they may round
+    it."""
+    text, generated = results_page_prose()
+    known = {value for number in NUMBER.findall(generated) for value in {number, *_rounded(float(number))}}
+    protocols = [ROOT / "results" / name / "study.json" for name in PAGE_STUDIES]
+    policies = [json.loads(path.read_text())["train_config"]["policy"]
+                for name in PAGE_STUDIES for path in (ROOT / "results" / name / "runs").rglob("train.json")]
+    known |= _numbers_of([*(json.loads(path.read_text()) for path in protocols), *policies])
+    quoted = NUMBER.findall(text)
+    assert len(quoted) > 200  # the paragraphs quote results
+    assert [number for number in quoted if number not in known | THRESHOLDS | RATE_THRESHOLDS] == []
+
+
+def test_a_number_the_results_page_calls_a_p_or_a_success_rate_is_one():
+    """As for the README: a quoted ``p`` is a test's p and a number before ``%`` a success rate of a study on the page
+    (or a published one its blocks quote beneath ours)."""
+    text, generated = results_page_prose()
+    p_values = re.findall(r"\bp\s*[=<≤]\s*(\d+(?:\.\d+)?)", text)
+    rates = re.findall(r"(?<![\w.])(\d+(?:\.\d+)?)\s*%", text)
+    assert len(p_values) > 20 and len(rates) > 50
+    assert [p for p in p_values if p not in report_p_values(PAGE_STUDIES) | THRESHOLDS] == []
+    published = set(NUMBER.findall(generated))
+    allowed = report_successes(PAGE_STUDIES) | published | RATE_THRESHOLDS
+    assert [rate for rate in rates if rate not in allowed] == []
