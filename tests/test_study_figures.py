@@ -94,3 +94,15 @@ def test_success_panels_of_one_column_each_keep_their_labels_off_their_neighbour
             assert not neighbour.get_tightbbox(renderer).overlaps(axis.get_window_extent())
     assert legend_entries(figure) == 3
     plt.close(figure)
+
+
+def test_success_panels_show_every_column_whichever_a_task_has_measured():
+    """cpu_curves' shape: close_box measured at L2 only, press_red_button at L0 only; each panel spans all four
+    level × split columns, so a tick label never sits on a panel's edge and the columns line up across panels."""
+    cells = [{"policy": "vgdp", "task": task, "level": level, "split": split, "pc_success": 50.0, "n_episodes": 50}
+             for task, level in (("close_box", 2), ("press_red_button", 0)) for split in ("iid", "ood")]
+    report = {"tasks": ["close_box", "press_red_button"], "levels": [0, 2], "splits": ["iid", "ood"], "cells": cells,
+              "policies": {"vgdp": {}}}
+    figure = success_figure(report)
+    assert [axis.get_xlim() for axis in figure.axes] == [(-0.5, 3.5)] * 2
+    plt.close(figure)

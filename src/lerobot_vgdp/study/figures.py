@@ -89,6 +89,7 @@ def success_figure(report: dict) -> plt.Figure:
             axis.bar(positions, values, width, yerr=errors, capsize=2, color=policy_color(policy, policies),
                      hatch=hatch, edgecolor="white" if hatch else None, label=policy)
         axis.set_xticks(range(len(columns)), [f"L{level} {split.upper()}" for level, split in columns])
+        axis.set_xlim(-0.5, len(columns) - 0.5)  # every column, measured or not: the bars' own extent differs by task
         axis.set_ylim(0, 100)
         axis.set_title(task)
     axes[0][0].set_ylabel("success (%)")
