@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_vgdp.cli.study import pending_cells
+from lerobot_vgdp.study.markdown import success_with_interval
 from lerobot_vgdp.study.preset import load_preset
 from lerobot_vgdp.study.readme import begin_marker, end_marker, front_section, readme_section
 
@@ -189,3 +190,14 @@ def test_a_number_the_results_page_calls_a_p_or_a_success_rate_is_one():
     published = set(NUMBER.findall(generated))
     allowed = report_successes(PAGE_STUDIES) | published | RATE_THRESHOLDS
     assert [rate for rate in rates if rate not in allowed] == []
+
+
+def test_a_success_quoted_with_its_interval_is_a_cell_with_that_interval():
+    """``76 % (63–86)`` in the prose of the README or the results page is one cell's success and Wilson interval."""
+    cells = [cell for report in reports(PAGE_STUDIES).values()
+             for cell in [*report["cells"], *report.get("cells_by_seed", [])]]
+    known = {success_with_interval(cell) for cell in cells}
+    text = prose(results_section()) + results_page_prose()[0]
+    quoted = [f"{rate} ({low}–{high})" for rate, low, high in re.findall(r"(\d+) %? ?\((\d+)–(\d+)\)", text)]
+    assert len(quoted) >= 3
+    assert [value for value in quoted if value not in known] == []
