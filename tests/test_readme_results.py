@@ -82,6 +82,11 @@ def report_p_values(studies: tuple[str, ...] = STUDIES) -> set[str]:
     return found
 
 
+def typed_quotes(text: str) -> tuple[list[str], list[str]]:
+    """The numbers ``text`` calls a p (after ``p =``, ``<`` or ``≤``) and those it calls a success rate (before %)."""
+    return re.findall(r"\bp\s*[=<≤]\s*(\d+(?:\.\d+)?)", text), re.findall(r"(?<![\w.])(\d+(?:\.\d+)?)\s*%", text)
+
+
 def prose(section: str) -> str:
     """The section without its generated block, code spans and link targets."""
     begin, end = begin_marker(", ".join(STUDIES), "summary"), end_marker(", ".join(STUDIES), "summary")
@@ -108,8 +113,7 @@ def test_a_number_the_prose_calls_a_p_or_a_success_rate_is_one():
     """A quoted ``p`` must be a test's p and a number before ``%`` a success rate (ours or a published one in the
     table), not any number of any report that happens to match."""
     text = prose(results_section())
-    p_values = re.findall(r"\bp\s*[=<≤]\s*(\d+(?:\.\d+)?)", text)
-    rates = re.findall(r"(?<![\w.])(\d+(?:\.\d+)?)\s*%", text)
+    p_values, rates = typed_quotes(text)
     assert len(p_values) > 5 and len(rates) > 10
     assert [p for p in p_values if p not in report_p_values() | THRESHOLDS] == []
     published = set(NUMBER.findall(front_section(reports())))
@@ -183,8 +187,7 @@ def test_a_number_the_results_page_calls_a_p_or_a_success_rate_is_one():
     """As for the README: a quoted ``p`` is a test's p and a number before ``%`` a success rate of a study on the page
     (or a published one its blocks quote beneath ours)."""
     text, generated = results_page_prose()
-    p_values = re.findall(r"\bp\s*[=<≤]\s*(\d+(?:\.\d+)?)", text)
-    rates = re.findall(r"(?<![\w.])(\d+(?:\.\d+)?)\s*%", text)
+    p_values, rates = typed_quotes(text)
     assert len(p_values) > 20 and len(rates) > 50
     assert [p for p in p_values if p not in report_p_values(PAGE_STUDIES) | THRESHOLDS] == []
     published = set(NUMBER.findall(generated))
